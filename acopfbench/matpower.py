@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
+
 # MATPOWER column indices (0-based), named as in MATPOWER's idx_bus / idx_gen / idx_brch / idx_cost.
 BUS_I, BUS_TYPE, PD, QD, GS, BS, BUS_AREA, VM, VA, BASE_KV, ZONE, VMAX, VMIN = range(13)
 GEN_BUS, PG, QG, QMAX, QMIN, VG, MBASE, GEN_STATUS, PMAX, PMIN = range(10)
@@ -40,7 +42,7 @@ LAM_P, LAM_Q, MU_VMAX, MU_VMIN = 13, 14, 15, 16
 REQUIRED_TABLES = {"bus": 13, "gen": 10, "branch": 11}
 
 
-class MatpowerParseError(ValueError):
+class MatpowerParseError(InputError):
     """A case file that cannot be read; the message starts with ``file:line:``."""
 
     def __init__(self, path: str | Path, line: int, message: str):

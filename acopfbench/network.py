@@ -17,10 +17,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import matpower as mp
+from .errors import InputError
 from .matpower import MatpowerCase, MatpowerParseError, read_case  # noqa: F401  (re-exported)
 
 
-class NetworkError(ValueError):
+class NetworkError(InputError):
     """A case that parses but cannot be modelled (e.g. unsupported cost model, no reference bus)."""
 
 

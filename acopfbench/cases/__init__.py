@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import InputError
 from ..matpower import read_case, write_case
 from ..network import Network, from_case
 
@@ -48,7 +49,7 @@ BUNDLED: dict[str, tuple[str, str, str]] = {
 ALIASES: dict[str, str] = {"22": "case22loop", "39": "case39", "118": "case118mod"}
 
 
-class UnknownCaseError(ValueError):
+class UnknownCaseError(InputError):
     pass
 
 
