@@ -15,6 +15,8 @@ from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
+from .errors import ConfigError
+
 
 @dataclass
 class MethodConfig:
@@ -119,6 +121,39 @@ class ReportSettings:
 class ReportConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     report: ReportSettings = field(default_factory=ReportSettings)
+
+
+def min_samples(test_frac: float) -> int:
+    """Smallest dataset size whose split (``round(test_frac * n)`` test loads, the rest training)
+    leaves at least one load on each side."""
+    n = 2
+    while not (round(test_frac * n) >= 1 and n - round(test_frac * n) >= 1):
+        n += 1
+    return n
+
+
+def check_run_settings(cfg, n_samples: int | None = None) -> None:
+    """Refuse, before any work, settings no run can serve: ``local_frac`` outside [0, 1],
+    ``data.test_frac`` outside (0, 1), ``data.shard_size`` < 1, and (given the resolved size)
+    ``data.n_samples`` too small for a training and a test split.  Raises :class:`ConfigError`
+    naming the key, the value and what is expected."""
+    lf = float(cfg.local_frac)
+    if not 0.0 <= lf <= 1.0:
+        raise ConfigError(f"local_frac={cfg.local_frac}: expected a share in [0, 1] "
+                          "(the fraction of training loads labelled with a strictly local solution)")
+    tf = float(cfg.data.test_frac)
+    if not 0.0 < tf < 1.0:
+        raise ConfigError(f"data.test_frac={cfg.data.test_frac}: expected a share in (0, 1)")
+    if int(cfg.data.shard_size) < 1:
+        raise ConfigError(f"data.shard_size={cfg.data.shard_size}: expected an integer >= 1 "
+                          "(loads per cached Parquet shard; default 100)")
+    if n_samples is not None:
+        need = min_samples(tf)
+        if int(n_samples) < need:
+            raise ConfigError(
+                f"data.n_samples={n_samples}: too few loads for a training and a test split with "
+                f"data.test_frac={tf} (round({tf} * n) test loads, the rest training); expected "
+                f"data.n_samples >= {need}")
 
 
 def register() -> None:

@@ -19,6 +19,7 @@ import pandas as pd
 from . import __version__
 from .acopf import ACOPF, DEFAULT_IPOPT_OPTIONS
 from .cases import load_case
+from .config import check_run_settings
 from .dataset import DEFAULT_VARIATION, DatasetSpec, build_dataset, training_set
 from .harness import evaluate
 from .methods import Context, get_method
@@ -38,6 +39,7 @@ def case_settings(cfg, net) -> dict:
 
 def dataset_spec(cfg, net) -> DatasetSpec:
     s = case_settings(cfg, net)
+    check_run_settings(cfg, s["n_samples"])
     disc = dict(cfg.data.discovery)
     disc["windings"] = list(disc.get("windings", [1]))
     variants = list(cfg.data.lagrangian_variants)
@@ -74,6 +76,7 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    check_run_settings(cfg)  # before the case is read or any dataset is built
     net = load_case(cfg.case)
     spec, ds = get_dataset(cfg, net, progress=progress)
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
