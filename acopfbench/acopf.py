@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .formulation import ACModel
+from .formulation import ACModel, take
 from .network import Network
 
 #: IPOPT options used for every ACOPF solve unless overridden (logged with every result).
@@ -242,11 +242,10 @@ class ACOPF(NLPBase):
         flows = m.branch_flows(self.vm, self.va)
         gp, gq = m.balance(self.vm, self.va, self.pg, self.qg, self.pd_sym, self.qd_sym, flows)
         pf, qf, pt, qt = flows
-        lim = self.lim.tolist()
-        sf = pf[lim] ** 2 + qf[lim] ** 2
-        st = pt[lim] ** 2 + qt[lim] ** 2
-        angl = self.angl.tolist()
-        ang = self.va[net.f_bus[self.angl].tolist()] - self.va[net.t_bus[self.angl].tolist()]
+        lim, angl = self.lim, self.angl
+        sf = take(pf, lim) ** 2 + take(qf, lim) ** 2
+        st = take(pt, lim) ** 2 + take(qt, lim) ** 2
+        ang = take(self.va, net.f_bus[angl]) - take(self.va, net.t_bus[angl])
         self.g = ca.vertcat(gp, gq, sf, st, ang)
         rate2 = net.rate_a[self.lim] ** 2
         self.lbg = np.r_[np.zeros(2 * self.nb), np.full(2 * len(lim), -np.inf), net.angmin[angl]]

@@ -26,6 +26,19 @@ def _is_symbolic(x) -> bool:
     return isinstance(x, (ca.SX, ca.MX))
 
 
+def take(v, idx):
+    """Entries ``v[idx]`` of a vector as a column of ``len(idx)`` entries, numpy or CasADi.
+
+    CasADi indexes a 1x1 matrix by a list as a *row* (``x[[]]`` is 1x0, ``x[[0, 0]]`` is 1x2),
+    so on a network with one branch, one bus pair or one generator a plain ``x[idx]`` has the
+    wrong shape (the 2-bus WB2 crashed the SOC relaxation with "x is 0x1, while y is 1x0"); this
+    always returns an ``(len(idx), 1)`` column for CasADi and a 1-D array for numpy."""
+    idx = np.asarray(idx, dtype=int).ravel()
+    if not _is_symbolic(v):
+        return v[idx]
+    return ca.reshape(v[idx.tolist()], len(idx), 1)
+
+
 def _to_dm(m: sp.spmatrix) -> ca.DM:
     m = sp.csc_matrix(m, copy=True)
     m.sum_duplicates()
@@ -59,10 +72,8 @@ class ACModel:
         """(pf, qf, pt, qt), each (n_branch,), p.u., for voltages ``vm`` (p.u.) and angles ``va`` (rad)."""
         lib = ca if _is_symbolic(vm) or _is_symbolic(va) else np
         f, t = self.net.f_bus, self.net.t_bus
-        if lib is ca:
-            f, t = f.tolist(), t.tolist()
-        vf, vt = vm[f], vm[t]
-        d = va[f] - va[t]
+        vf, vt = take(vm, f), take(vm, t)
+        d = take(va, f) - take(va, t)
         c, s = lib.cos(d), lib.sin(d)
         vv = vf * vt
         pf = self.gff * vf**2 + vv * (self.gft * c + self.bft * s)

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .acopf import DEFAULT_IPOPT_OPTIONS, NLPBase, Start, flat_start, make_start
+from .formulation import take
 from .network import Network
 
 #: IPOPT options of the Lagrangian solves (a bound on iterations: a minimiser that is not found
@@ -100,9 +101,9 @@ class PartialLagrangian(NLPBase):
         self.cost_expr = m.cost(self.pg)
         self.f = self.cost_expr + ca.dot(self.mup_sym, gp) + ca.dot(self.muq_sym, gq)
         pf, qf, pt, qt = flows
-        lim = self.lim.tolist()
-        rate2 = net.rate_a[self.lim] ** 2
-        rows, lbg, ubg = [pf[lim] ** 2 + qf[lim] ** 2, pt[lim] ** 2 + qt[lim] ** 2], \
+        lim = self.lim
+        rate2 = net.rate_a[lim] ** 2
+        rows, lbg, ubg = [take(pf, lim) ** 2 + take(qf, lim) ** 2, take(pt, lim) ** 2 + take(qt, lim) ** 2], \
             [np.full(2 * len(lim), -np.inf)], [np.r_[rate2, rate2]]
         if angle_diff_bound is not None:
             angl = np.arange(net.n_branch)
@@ -111,7 +112,7 @@ class PartialLagrangian(NLPBase):
         else:
             angl = self.angl
             lo, hi = net.angmin[angl], net.angmax[angl]
-        rows.append(self.va[net.f_bus[angl].tolist()] - self.va[net.t_bus[angl].tolist()])
+        rows.append(take(self.va, net.f_bus[angl]) - take(self.va, net.t_bus[angl]))
         lbg.append(lo)
         ubg.append(hi)
         self.n_lim, self.ang_rows = len(lim), angl

@@ -70,6 +70,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .acopf import FEASIBILITY_TOL, _mid
+from .formulation import take
 from .network import Network
 
 #: IPOPT options for every relaxation solve unless overridden (logged with every result).  The
@@ -297,7 +298,7 @@ class SOCRelaxation:
         st = flows[2] ** 2 + flows[3] ** 2
         rate2 = net.rate_a[lim] ** 2
 
-        wf, wt = w[pf_.tolist()], w[pt_.tolist()]
+        wf, wt = take(w, pf_), take(w, pt_)
         cone = wr ** 2 + wi ** 2 - wf * wt
 
         # angle limits per pair
@@ -305,9 +306,9 @@ class SOCRelaxation:
         self.pair_angmin, self.pair_angmax = lo, hi
         ang = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= np.pi))
         self.ang = ang
-        ang_l = ang.tolist()
-        g_ang = ca.vertcat(np.sin(hi[ang]) * wr[ang_l] - np.cos(hi[ang]) * wi[ang_l],
-                           np.cos(lo[ang]) * wi[ang_l] - np.sin(lo[ang]) * wr[ang_l])
+        wr_a, wi_a = take(wr, ang), take(wi, ang)
+        g_ang = ca.vertcat(np.sin(hi[ang]) * wr_a - np.cos(hi[ang]) * wi_a,
+                           np.cos(lo[ang]) * wi_a - np.sin(lo[ang]) * wr_a)
 
         # lifted nonlinear cuts (PowerModels' cut_complex_product_and_angle_difference)
         vmin, vmax = net.vmin, net.vmax
@@ -317,9 +318,8 @@ class SOCRelaxation:
         vf_lb, vf_ub, vt_lb, vt_ub = vmin[i_], vmax[i_], vmin[j_], vmax[j_]
         phi, d = 0.5 * (hi[lnc] + lo[lnc]), 0.5 * (hi[lnc] - lo[lnc])
         sfv, stv = vf_lb + vf_ub, vt_lb + vt_ub
-        lnc_l = lnc.tolist()
-        proj = sfv * stv * (np.cos(phi) * wr[lnc_l] + np.sin(phi) * wi[lnc_l])
-        wfl, wtl = w[i_.tolist()], w[j_.tolist()]
+        proj = sfv * stv * (np.cos(phi) * take(wr, lnc) + np.sin(phi) * take(wi, lnc))
+        wfl, wtl = take(w, i_), take(w, j_)
         c1 = proj - vt_ub * np.cos(d) * stv * wfl - vf_ub * np.cos(d) * sfv * wtl
         c2 = proj - vt_lb * np.cos(d) * stv * wfl - vf_lb * np.cos(d) * sfv * wtl
         b1 = vf_ub * vt_ub * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)

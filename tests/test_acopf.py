@@ -275,6 +275,27 @@ def test_bukhsh_case_solves(path):
                 assert d <= 1e-7 or d > 1e-3, (s, r.objective, obj)
 
 
+WB2_OPTIMA = (877.7777778, 905.7282399)  # WB2's two archive optima ($/h), global first
+
+
+@pytest.mark.parametrize("extra", ["", "mpc.branch(1,6) = 0;\n", "mpc.branch(1,12) = -80;\nmpc.branch(1,13) = 80;\n"],
+                         ids=["as-is", "no-flow-limit", "angle-limits"])
+def test_single_branch_network_builds_and_solves(tmp_path, extra):
+    """One branch and one generator: every constraint block has 0 or 1 rows (a 1x1 CasADi vector
+    indexed by an empty list is 1x0; without the flow limit the ACOPF used to fail to build)."""
+    p = tmp_path / "WB2x.m"
+    p.write_text((BUKHSH / "WB2.m").read_text() + "\n" + extra)
+    m = ACOPF(read_network(p))
+    assert (m.n_lim, m.n_ang) == ((0 if "(1,6)" in extra else 1), (1 if "(1,12)" in extra else 0))
+    r = m.solve()
+    assert r.success, r.status
+    assert _rel(r.objective, WB2_OPTIMA[0]) < 1e-7
+    from acopfbench.discovery import discover
+
+    found = [o.objective for o in discover(m.net, seed=0).optima]  # flat, random and uniform starts
+    assert len(found) == 2 and all(_rel(a, b) < 1e-7 for a, b in zip(sorted(found), WB2_OPTIMA)), found
+
+
 def test_case_name_with_double_underscore_builds():
     ACOPF(read_network(BUKHSH / "nesta" / "nesta_case9_bgm__nco.m"))
 

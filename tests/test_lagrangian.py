@@ -194,3 +194,26 @@ def test_wrong_length_mu_refused():
     r = _solution("22", "flat")
     with pytest.raises(ValueError, match="mu_p must be 22 finite numbers"):
         _lagrangian("22").solve(r.lam_p[:-1], r.lam_q)
+
+
+def test_single_branch_network_wb2(tmp_path):
+    """WB2 (2 buses, 1 branch, 1 generator), without its flow limit: the Lagrangian builds (the
+    flow block has no rows, which CasADi's row indexing of a 1x1 vector used to break) and its
+    stationarity residual vanishes at the ACOPF's own multipliers."""
+    from .conftest import BUKHSH
+
+    src = BUKHSH / "WB2.m"
+    if not src.is_file():
+        pytest.skip(f"{src} not available")
+    p = tmp_path / "WB2x.m"
+    p.write_text(src.read_text() + "\nmpc.branch(1,6) = 0;\n")
+    from acopfbench.network import read_network
+
+    net = read_network(p)
+    r = ACOPF(net).solve()
+    assert r.success and r.objective == pytest.approx(877.7777778, rel=1e-7)
+    for variant in VARIANTS:
+        lag = make_lagrangian(net, variant)
+        assert lag.n_lim == 0
+        assert _residual(lag, r) < STAT_RTOL
+        assert lag.solve(r.lam_p, r.lam_q, r.pd, r.qd).success

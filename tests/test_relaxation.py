@@ -161,3 +161,35 @@ def test_nonconvex_cost_is_refused():
 def test_optimality_gap():
     assert optimality_gap(200.0, 150.0) == pytest.approx(0.25)
     assert np.isnan(optimality_gap(200.0, float("nan")))
+
+
+# ------------------------------------------------------------------------------------------------
+# One bus pair (the 2-bus WB2): CasADi indexes a 1x1 vector by a list as a row, which crashed the
+# build ("Dimension mismatch for (x*y), x is 0x1, while y is 1x0") and with it the dataset build
+# ------------------------------------------------------------------------------------------------
+
+WB2_GLOBAL = 877.7777778  # Bukhsh et al.'s WB2 archive optimum ($/h)
+
+
+def _wb2(tmp_path, extra: str = ""):
+    src = SHARED / "bukhsh" / "WB2.m"
+    if not src.is_file():
+        pytest.skip(f"{src} not available")
+    p = tmp_path / "WB2x.m"
+    p.write_text(src.read_text() + "\n" + extra)
+    return read_network(p)
+
+
+@pytest.mark.parametrize("extra", ["", "mpc.branch(1,6) = 0;\n", "mpc.branch(1,12) = -80;\nmpc.branch(1,13) = 80;\n"],
+                         ids=["as-is", "no-flow-limit", "angle-limits"])
+def test_single_pair_network_bound_is_exact(tmp_path, extra):
+    net = _wb2(tmp_path, extra)
+    assert net.n_branch == 1 and net.n_gen == 1
+    rel = SOCRelaxation(net)
+    assert rel.n_pair == 1 and len(rel.ang) == (1 if "12" in extra else 0)
+    res = rel.solve()
+    assert res.success, res.status
+    # on one line the relaxation is exact at this load: its bound is the global optimum
+    assert res.lower_bound == pytest.approx(WB2_GLOBAL, rel=1e-6)
+    sampled = rel.solve(1.002 * net.pd, 1.002 * net.qd)  # the dataset build's kind of call
+    assert sampled.success and sampled.lower_bound > res.lower_bound
