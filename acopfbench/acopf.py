@@ -75,6 +75,15 @@ FEASIBILITY_TOL = 1e-5
 _SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
+def largest_violation(*excess) -> float:
+    """``max(0, largest entry)`` of arrays of constraint excesses (p.u., > 0 where violated); NaN
+    when any entry is NaN (a point holding NaN or inf), never 0.0 as ``max(0.0, nan)`` would give."""
+    v = np.concatenate([np.ravel(np.asarray(e, dtype=float)) for e in excess]) if excess else np.zeros(0)
+    if np.any(np.isnan(v)):
+        return float("nan")
+    return float(max(0.0, np.max(v))) if v.size else 0.0
+
+
 def lmp_mwh(lam_p: np.ndarray, base_mva: float) -> np.ndarray:
     """Convert ``lam_p`` ($/h per p.u.) to MATPOWER's ``LAM_P`` ($/MWh)."""
     return np.asarray(lam_p) / base_mva
@@ -154,7 +163,7 @@ class NLPBase:
     default_options = DEFAULT_IPOPT_OPTIONS
 
     def __init__(self, net: Network, options: dict | None = None):
-        self.net = net
+        self.net = net.validate()
         # this object's IPOPT defaults: the class's, updated with ``options``
         self.default_options = {**type(self).default_options, **(options or {})}
         self.model = ACModel(net)
@@ -268,7 +277,8 @@ class ACOPF(NLPBase):
     # --- evaluation --------------------------------------------------------------------------
     def violation(self, x, pd, qd) -> float:
         """Largest violation (p.u.) of the constraints and bounds at ``x``: balance residuals,
-        flow limits as |S| - rate, angle limits, variable bounds."""
+        flow limits as |S| - rate, angle limits, variable bounds; NaN where ``x`` holds NaN or inf
+        (:func:`largest_violation`)."""
         f, g = self._eval(x, np.r_[pd, qd])
         g = np.asarray(g).ravel()
         x = np.asarray(x).ravel()
@@ -280,8 +290,9 @@ class ACOPF(NLPBase):
         if self.n_ang:
             a = g[nb2 + 2 * self.n_lim:]
             viol += [self.lbg[nb2 + 2 * self.n_lim:] - a, a - self.ubg[nb2 + 2 * self.n_lim:]]
-        viol += [self.lbx - x, x - self.ubx]
-        return float(max(0.0, max(np.max(v) if v.size else 0.0 for v in viol)))
+        with np.errstate(invalid="ignore"):  # inf - inf at an infinite point: NaN, reported as such
+            viol += [self.lbx - x, x - self.ubx]
+        return largest_violation(*viol)
 
     def objective(self, pg) -> float:
         return self.net.total_cost(pg)
@@ -316,11 +327,16 @@ class ACOPF(NLPBase):
         nb, nl = self.nb, self.n_lim
         status = str(stats.get("return_status", "unknown"))
         finite = bool(np.all(np.isfinite(x)))
-        viol = self.violation(x, pd, qd) if finite else np.inf
-        success = status in _SUCCESS_STATUSES and finite and viol <= FEASIBILITY_TOL
+        # objective and violation evaluated at the returned point (IPOPT's own f is 0.0 when it
+        # stops before evaluating, Invalid_Number_Detected); where the point or its constraint
+        # values hold NaN/inf, both are NaN
+        viol = self.violation(x, pd, qd) if finite else float("nan")
+        objective = float(self._eval(x, np.r_[pd, qd])[0]) if np.isfinite(viol) else float("nan")
+        success = (status in _SUCCESS_STATUSES and finite and np.isfinite(objective)
+                   and viol <= FEASIBILITY_TOL)
         return SolveResult(
             case=self.net.name, status=status, success=success,
-            objective=float(sol["f"]) if finite else float("nan"),
+            objective=objective,
             vm=vm, va=va, pg=pg, qg=qg,
             lam_p=lam_g[:nb], lam_q=lam_g[nb:2 * nb],
             mu_sf=lam_g[2 * nb:2 * nb + nl], mu_st=lam_g[2 * nb + nl:2 * nb + 2 * nl],

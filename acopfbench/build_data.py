@@ -4,7 +4,9 @@
 
 Uses the same configuration as the runs (``conf/config.yaml``), so the dataset lands under the same
 cache key a run of that case will look for.  Prints the dataset's summary as JSON: every branch's
-ok / failed / vanished counts, the certified share and the build time.
+ok / failed / vanished counts, the certified share and the build time.  Unreadable or invalid input
+(any :class:`acopfbench.errors.InputError`: case file, configuration, dataset) exits with status 2
+and one line ``error: ...`` on stderr.
 """
 
 from __future__ import annotations
@@ -24,12 +26,19 @@ register()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig):
     import json
+    import sys
 
-    from .cases import load_case
+    from .cases import load_case, print_input_error
+    from .errors import InputError
     from .experiment import get_dataset
 
-    net = load_case(cfg.case)
-    spec, ds = get_dataset(cfg, net, progress=cfg.progress)
+    try:
+        net = load_case(cfg.case)
+        spec, ds = get_dataset(cfg, net, progress=cfg.progress)
+    except InputError as exc:
+        # one line, exit status 2; Hydra lets SystemExit through without printing anything
+        print_input_error(exc)
+        sys.exit(2)
     out = {"case": net.name, "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s, **ds.summary()}
     print(json.dumps(out, indent=2, default=str))
 

@@ -4,6 +4,8 @@
 
 Prints the optima sorted by objective, with their gap to the best, how each was first found and how
 many starts reached it (``--json``: one object ``{"case", "optima": [...], "starts", "time_s"}``).
+Unreadable or invalid input (any :class:`acopfbench.errors.InputError`) exits with status 2 and
+one line ``error: ...`` on stderr; no optimum found exits with status 1.
 """
 
 from __future__ import annotations
@@ -27,15 +29,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--double-winding", action="store_true", help="also wind +-4 pi round each cycle")
     args = ap.parse_args(argv)
 
+    from .cases import load_case_for_cli, print_input_error
     from .discovery import discover
-    from .cases import load_case_for_cli
+    from .errors import InputError
 
     net = load_case_for_cli(args.case)
     if net is None:
         return 2
-    res = discover(net, seed=args.seed, n_gaussian=args.gaussian, n_uniform=args.uniform,
-                   windings=(1, 2) if args.double_winding else (1,), n_pairs=args.pairs,
-                   progress=not args.json and sys.stderr.isatty())
+    try:
+        res = discover(net, seed=args.seed, n_gaussian=args.gaussian, n_uniform=args.uniform,
+                       windings=(1, 2) if args.double_winding else (1,), n_pairs=args.pairs,
+                       progress=not args.json and sys.stderr.isatty())
+    except InputError as exc:
+        print_input_error(exc)
+        return 2
     if args.json:
         print(json.dumps(res.to_dict()))
     else:

@@ -124,6 +124,7 @@ class PartialLagrangian(NLPBase):
         self.p = ca.vertcat(self.pd_sym, self.qd_sym, self.mup_sym, self.muq_sym)
         self.nlp = {"x": self.x, "p": self.p, "f": self.f, "g": self.g}
         self._cost_fn = ca.Function("cost", [self.x], [self.cost_expr])
+        self._value_fn = ca.Function("lagrangian_value", [self.x, self.p], [self.f])
         lam_h = ca.SX.sym("lam_h", self.g.numel())
         lam_x = ca.SX.sym("lam_x", self.nx)
         stat = ca.gradient(self.f, self.x) + ca.mtimes(ca.jacobian(self.g, self.x).T, lam_h) + lam_x
@@ -164,9 +165,13 @@ class PartialLagrangian(NLPBase):
         va, vm, pg, qg = self.unpack(x)
         status = str(stats.get("return_status", "unknown"))
         finite = bool(np.all(np.isfinite(x)))
+        # evaluated at the returned point (IPOPT's f is 0.0 when it stops before evaluating); NaN
+        # at a NaN/inf point
+        value = float(self._value_fn(x, p)) if finite else float("nan")
+        cost = float(self._cost_fn(x)) if finite else float("nan")
         return LagrangianResult(
-            status=status, success=status in _SUCCESS and finite,
-            value=float(sol["f"]), cost=float(self._cost_fn(x)) if finite else float("nan"),
+            status=status, success=status in _SUCCESS and finite and np.isfinite(value),
+            value=value, cost=cost,
             vm=vm, va=va, pg=pg, qg=qg, iterations=int(stats.get("iter_count", -1)),
             solve_time_s=float(stats.get("t_wall_total", np.nan)), start=st.kind,
             options=self.merged_options(options),

@@ -41,6 +41,29 @@ LAM_P, LAM_Q, MU_VMAX, MU_VMIN = 13, 14, 15, 16
 
 REQUIRED_TABLES = {"bus": 13, "gen": 10, "branch": 11}
 
+#: MATPOWER's name of each column (idx_bus, idx_gen, idx_brch, idx_cost), by table and index, for
+#: error messages; gencost columns from COST on are the coefficients.
+COLUMN_NAMES: dict[str, dict[int, str]] = {
+    "bus": dict(enumerate("BUS_I BUS_TYPE PD QD GS BS BUS_AREA VM VA BASE_KV ZONE VMAX VMIN".split())),
+    "gen": dict(enumerate("GEN_BUS PG QG QMAX QMIN VG MBASE GEN_STATUS PMAX PMIN".split())),
+    "branch": dict(enumerate("F_BUS T_BUS BR_R BR_X BR_B RATE_A RATE_B RATE_C TAP SHIFT BR_STATUS ANGMIN ANGMAX".split())),
+    "gencost": dict(enumerate("MODEL STARTUP SHUTDOWN NCOST".split())),
+}
+
+
+def column_name(table: str, col: int) -> str:
+    """MATPOWER's name of column ``col`` (0-based) of ``table``, e.g. ``VMAX``; ``COST+k`` for the
+    k-th cost coefficient and the 1-based column number where MATPOWER has no name."""
+    name = COLUMN_NAMES.get(table, {}).get(col)
+    if name is None and table == "gencost" and col >= COST:
+        name = f"COST+{col - COST}" if col > COST else "COST"
+    return name or f"column {col + 1}"
+
+#: Deepest nesting of parentheses, brackets and unary signs the expression reader accepts (real
+#: case files nest two or three levels; the limit keeps the recursive-descent reader far from
+#: Python's recursion limit).
+MAX_NESTING = 64
+
 
 class MatpowerParseError(InputError):
     """A case file that cannot be read; the message starts with ``file:line:``."""
@@ -64,6 +87,7 @@ class MatpowerCase:
     text_fields: dict[str, object] = field(default_factory=dict)
     modifications: list[str] = field(default_factory=list)
     row_lines: dict[str, list[int]] = field(default_factory=dict, repr=False)  # file line of each table row
+    field_lines: dict[str, int] = field(default_factory=dict, repr=False)  # file line of each scalar field
 
     def row_line(self, table: str, row: int) -> int:
         """File line (1-based) of row ``row`` (0-based) of ``table``; 0 when unknown."""
@@ -104,13 +128,19 @@ class _ExprError(ValueError):
     pass
 
 
+def _clip(text: str, n: int = 80) -> str:
+    """``repr`` of an expression, shortened to ``n`` characters for one-line messages."""
+    t = text.strip()
+    return repr(t) if len(t) <= n else repr(t[:n]) + f" ... ({len(t)} characters)"
+
+
 def _tokenize(text: str) -> list[tuple[str, str]]:
     tokens, pos = [], 0
     text = text.rstrip()
     while pos < len(text):
         m = _TOKEN.match(text, pos)
         if not m or m.end() == pos:
-            raise _ExprError(f"unexpected character {text[pos:].strip()[:1]!r} in {text.strip()!r}")
+            raise _ExprError(f"unexpected character {text[pos:].strip()[:1]!r} in {_clip(text)}")
         kind = m.lastgroup
         tokens.append((kind, m.group(kind)))
         pos = m.end()
@@ -125,6 +155,14 @@ class _Parser:
         self.tokens = _tokenize(text)
         self.i = 0
         self.tables = tables
+        self.depth = 0
+
+    def _nest(self):
+        """Enter one level of nesting (parenthesis, bracket, unary sign): at most MAX_NESTING."""
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            raise _ExprError(f"expression nested deeper than {MAX_NESTING} levels (parentheses, brackets or "
+                             f"signs) in {_clip(self.text)}")
 
     def peek(self, k: int = 0):
         j = self.i + k
@@ -133,9 +171,9 @@ class _Parser:
     def take(self, value: str | None = None):
         tok = self.peek()
         if tok[0] is None:
-            raise _ExprError(f"unexpected end of expression {self.text.strip()!r}")
+            raise _ExprError(f"unexpected end of expression {_clip(self.text)}")
         if value is not None and tok[1] != value:
-            raise _ExprError(f"expected {value!r} but found {tok[1]!r} in {self.text.strip()!r}")
+            raise _ExprError(f"expected {value!r} but found {tok[1]!r} in {_clip(self.text)}")
         self.i += 1
         return tok
 
@@ -170,7 +208,7 @@ class _Parser:
             rhs = self.unary()
             if op in ("*", ".*"):
                 if op == "*" and np.ndim(val) > 0 and np.ndim(rhs) > 0:
-                    raise _ExprError(f"matrix product of two arrays is not supported in {self.text.strip()!r}")
+                    raise _ExprError(f"matrix product of two arrays is not supported in {_clip(self.text)}")
                 val = val * rhs
             else:
                 val = val / rhs
@@ -180,7 +218,9 @@ class _Parser:
         op = self.peek()[1]
         if op in ("-", "+"):
             self.take()
+            self._nest()
             val = self.unary()
+            self.depth -= 1
             return -val if op == "-" else val
         return self.power()
 
@@ -208,22 +248,26 @@ class _Parser:
                 return np.pi
             if value == "mpc":
                 return self.reference()
-            raise _ExprError(f"unknown name {value!r} in {self.text.strip()!r}")
+            raise _ExprError(f"unknown name {value!r} in {_clip(self.text)}")
         if value == "(":
             self.take()
+            self._nest()
             val = self.expr()
             self.take(")")
+            self.depth -= 1
             return val
         if value == "[":
             self.take()
+            self._nest()
             items = []
             while self.peek()[1] != "]":
                 items.append(self.expr())
                 if self.peek()[1] == ",":
                     self.take()
             self.take("]")
+            self.depth -= 1
             return np.array(items, dtype=float)
-        raise _ExprError(f"expected a number, '(' or mpc.TABLE(...) but found {value!r} in {self.text.strip()!r}")
+        raise _ExprError(f"expected a number, '(' or mpc.TABLE(...) but found {value!r} in {_clip(self.text)}")
 
     def reference(self):
         """``mpc.NAME`` or ``mpc.NAME(rows, cols)`` -> the referenced values."""
@@ -238,7 +282,7 @@ class _Parser:
         self.take(".")
         kind, name = self.take()
         if kind != "name":
-            raise _ExprError(f"expected a field name after 'mpc.' in {self.text.strip()!r}")
+            raise _ExprError(f"expected a field name after 'mpc.' in {_clip(self.text)}")
         if self.peek()[1] != "(":
             return name, None, None
         self.take("(")
@@ -276,9 +320,10 @@ class _Parser:
 def evaluate(text: str, tables: dict[str, np.ndarray] | None = None):
     """Evaluate one expression of the supported subset (used for table entries and right-hand sides)."""
     p = _Parser(text, tables)
-    val = p.expr()
+    with np.errstate(all="ignore"):  # 1/0, 10^999: inf or NaN, refused by the network's checks
+        val = p.expr()
     if not p.at_end():
-        raise _ExprError(f"unexpected {p.peek()[1]!r} in {text.strip()!r}")
+        raise _ExprError(f"unexpected {p.peek()[1]!r} in {_clip(text)}")
     return val
 
 
@@ -353,9 +398,16 @@ def read_case(path: str | Path) -> MatpowerCase:
     """Read a MATPOWER version-2 case file and apply the assignments that follow its tables."""
     path = Path(path)
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except OSError as exc:
         raise MatpowerParseError(path, 0, f"cannot read file: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise MatpowerParseError(
+            path, line, f"invalid UTF-8 at byte offset {exc.start} (byte 0x{data[exc.start]:02x}); "
+                        f"expected a UTF-8 (or ASCII) MATPOWER text file") from None
     return parse_case(text, path)
 
 
@@ -365,6 +417,7 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
     tables: dict[str, np.ndarray] = {}
     row_lines: dict[str, list[int]] = {}
     text_fields: dict[str, object] = {}
+    field_lines: dict[str, int] = {}
     modifications: list[str] = []
     base_mva = None
     version_seen = False
@@ -416,6 +469,7 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
                 version_seen = True
         if "baseMVA" in text_fields:
             base_mva = text_fields.pop("baseMVA")
+            field_lines["baseMVA"] = lineno
     version = text_fields.get("version")
     if version_seen and str(version) != "2":
         raise MatpowerParseError(path, 0, f"MATPOWER case format version {version!r} is not supported (expected '2')")
@@ -428,7 +482,8 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
             raise MatpowerParseError(
                 path, 0, f"mpc.{tab} has {tables[tab].shape[1]} columns, expected at least {ncol}")
     return MatpowerCase(name=name, path=str(path), base_mva=float(base_mva), tables=tables,
-                        text_fields=text_fields, modifications=modifications, row_lines=row_lines)
+                        text_fields=text_fields, modifications=modifications, row_lines=row_lines,
+                        field_lines=field_lines)
 
 
 def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
@@ -448,7 +503,7 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
         except (_ExprError, ValueError) as exc:
             raise MatpowerParseError(
                 path, lineno,
-                f"cannot apply {stmt!r}: {exc} (expected an assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
+                f"cannot apply {_clip(stmt)}: {exc} (expected an assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
             ) from None
         modifications.append(stmt)
         return
@@ -462,7 +517,7 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
         try:
             value = evaluate(rhs, tables)
         except _ExprError as exc:
-            raise MatpowerParseError(path, lineno, f"cannot evaluate {stmt!r}: {exc}") from None
+            raise MatpowerParseError(path, lineno, f"cannot evaluate {_clip(stmt)}: {exc}") from None
         if fld == "baseMVA":
             text_fields["baseMVA"] = float(value)
         elif np.ndim(value) == 0:
@@ -474,7 +529,7 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
         return
     raise MatpowerParseError(
         path, lineno,
-        f"cannot interpret {stmt!r} (expected 'mpc.FIELD = value;', a table 'mpc.FIELD = [...]' or an "
+        f"cannot interpret {_clip(stmt)} (expected 'mpc.FIELD = value;', a table 'mpc.FIELD = [...]' or an "
         f"assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
     )
 

@@ -34,6 +34,7 @@ class Network:
     base_mva: float
     # buses (n_bus)
     bus_ids: np.ndarray
+    bus_rows: np.ndarray  # row of each bus in the file's bus table
     bus_type: np.ndarray
     pd: np.ndarray
     qd: np.ndarray
@@ -178,11 +179,186 @@ class Network:
     def summary(self) -> dict:
         return {"case": self.name, "n_bus": self.n_bus, "n_gen": self.n_gen, "n_branch": self.n_branch}
 
+    # validation --------------------------------------------------------------------------------
+    def validate(self) -> "Network":
+        """Refuse a network no solver can model; returns ``self`` when every check passes.
+
+        Checks, in this order: ``base_mva`` finite and > 0; every numeric column the model uses
+        finite (:data:`CHECKED_COLUMNS`; only an absent bound may be infinite: ``-Inf`` for PMIN,
+        QMIN, ANGMIN, ``+Inf`` for PMAX, QMAX, RATE_A, ANGMAX); ``VMIN <= VMAX``,
+        ``PMIN <= PMAX``, ``QMIN <= QMAX``; generator buses and both branch ends are in-service
+        buses of the network and a branch joins two different buses; no branch with r = x = 0;
+        finite polynomial cost coefficients; at least one reference bus.  A failure raises
+        :class:`NetworkError` naming the file, the line where the reader knows it, the table, the
+        row of that table (1-based, as in the file), the column (MATPOWER's name) and what was
+        expected.  Run by :func:`from_case` and by every solver built on a network (ACOPF,
+        partial Lagrangian, SOC relaxation, power flow)."""
+        if not (np.isfinite(self.base_mva) and self.base_mva > 0):
+            raise NetworkError(_base_message(self.case, self.source, self.base_mva))
+        for name, (table, col, inf_ok) in CHECKED_COLUMNS.items():
+            a = np.asarray(getattr(self, name), dtype=float)
+            bad = np.isnan(a) | (np.isinf(a) & (np.sign(a) != inf_ok))
+            if np.any(bad):
+                k = int(np.flatnonzero(bad)[0])
+                expected = "a finite number" + {-1: " (or -Inf: no lower limit)", 1: " (or Inf: no upper limit)",
+                                                0: ""}[inf_ok]
+                file_v = self._file_value(table, k, col, a[k])
+                shown = _fmt_value(file_v) if not np.isfinite(file_v) else f"{_fmt_value(a[k])} (in the network)"
+                raise self._error(table, k, f"column {mp.column_name(table, col)} = {shown}: expected {expected}")
+        for lo, hi, table, clo, chi in (("vmin", "vmax", "bus", mp.VMIN, mp.VMAX),
+                                        ("pmin", "pmax", "gen", mp.PMIN, mp.PMAX),
+                                        ("qmin", "qmax", "gen", mp.QMIN, mp.QMAX)):
+            a, b = getattr(self, lo), getattr(self, hi)
+            bad = np.flatnonzero(a > b)
+            if bad.size:
+                k = int(bad[0])
+                nlo, nhi = mp.column_name(table, clo), mp.column_name(table, chi)
+                flo, fhi = self._file_value(table, k, clo, np.nan), self._file_value(table, k, chi, np.nan)
+                shown = (f"{_fmt_value(flo)} is above {nhi} = {_fmt_value(fhi)}" if flo > fhi else
+                         f"{_fmt_value(a[k])} is above {nhi} = {_fmt_value(b[k])} (per unit, in the network)")
+                raise self._error(table, k, f"column {nlo} = {shown}: expected {nlo} <= {nhi}")
+        for name, table, col in (("gen_bus", "gen", mp.GEN_BUS), ("f_bus", "branch", mp.F_BUS),
+                                 ("t_bus", "branch", mp.T_BUS)):
+            idx = np.asarray(getattr(self, name))
+            bad = np.flatnonzero((idx < 0) | (idx >= self.n_bus))
+            if bad.size:
+                raise self._error(table, int(bad[0]), f"column {mp.column_name(table, col)}: internal bus index "
+                                                      f"{int(idx[bad[0]])}, expected an in-service bus (0..{self.n_bus - 1})")
+        loop = np.flatnonzero(self.f_bus == self.t_bus)
+        if loop.size:
+            k = int(loop[0])
+            raise self._error("branch", k, f"columns F_BUS = T_BUS = {int(self.bus_ids[self.f_bus[k]])}: "
+                                           f"expected a branch between two different buses")
+        zero = np.flatnonzero((self.r == 0) & (self.x == 0))
+        if zero.size:
+            raise self._error("branch", int(zero[0]), "columns BR_R = BR_X = 0 (zero impedance): "
+                                                      "expected a non-zero impedance r + jx")
+        bad = np.flatnonzero(~np.all(np.isfinite(self.cost), axis=1))
+        if bad.size:
+            k = int(bad[0])
+            j = int(np.flatnonzero(~np.isfinite(self.cost[k]))[0])  # ascending power of pg
+            col, value = None, self.cost[k, j]
+            if self.case is not None and self.case.gencost is not None:
+                row = self.case.gencost[self._file_row("gencost", k)]
+                n = int(row[mp.NCOST])
+                col = mp.COST + n - 1 - j  # MATPOWER lists c(n-1) ... c0
+                value = row[col]
+            where = f"column {mp.column_name('gencost', col)} (column {col + 1})" if col is not None else "a COST column"
+            raise self._error("gencost", k, f"{where}, the coefficient of pg^{j}, = {_fmt_value(value)}: "
+                                            f"expected a finite number")
+        if len(self.ref) == 0:
+            raise NetworkError(f"{self.source}: no reference bus (type 3) in mpc.bus")
+        return self
+
+    def _file_row(self, table: str, k: int) -> int:
+        """Row (0-based) of the file's ``table`` of internal element ``k``."""
+        rows = {"bus": self.bus_rows, "gen": self.gen_rows, "gencost": self.gen_rows,
+                "branch": self.branch_rows}[table]
+        return int(rows[k]) if 0 <= k < len(rows) else k
+
+    def _file_value(self, table: str, k: int, col: int, fallback: float) -> float:
+        """The file's value (MATPOWER units) behind entry ``k`` of a per-unit array, else ``fallback``."""
+        tab = self.case.tables.get(table) if self.case is not None else None
+        row = self._file_row(table, k)
+        if tab is not None and row < tab.shape[0] and col < tab.shape[1]:
+            return float(tab[row, col])
+        return float(fallback)
+
+    def _error(self, table: str, k: int, what: str) -> NetworkError:
+        """NetworkError ``file:line: mpc.TABLE row R (bus N): what`` for internal element ``k``."""
+        row = self._file_row(table, k)
+        label = ""
+        if table == "bus" and 0 <= k < self.n_bus:
+            label = f" (bus {int(self.bus_ids[k])})"
+        elif table in ("gen", "gencost") and 0 <= k < len(self.gen_bus) and 0 <= self.gen_bus[k] < self.n_bus:
+            label = f" (generator at bus {int(self.bus_ids[self.gen_bus[k]])})"
+        elif table == "branch" and 0 <= k < self.n_branch and 0 <= self.f_bus[k] < self.n_bus \
+                and 0 <= self.t_bus[k] < self.n_bus:
+            label = f" (bus {int(self.bus_ids[self.f_bus[k]])} - bus {int(self.bus_ids[self.t_bus[k]])})"
+        return NetworkError(f"{_where(self.case, self.source, table, row)}mpc.{table} row {row + 1}{label}, {what}")
+
     def to_case(self) -> MatpowerCase:
         """The file-level case this network was built from (modifications applied)."""
         if self.case is None:
             raise NetworkError(f"{self.name}: network has no source case")
         return self.case
+
+
+# ------------------------------------------------------------------------------------------------
+# Validation helpers
+# ------------------------------------------------------------------------------------------------
+
+#: Per-unit arrays that :meth:`Network.validate` requires finite: name -> (file table, MATPOWER
+#: column, the one infinity allowed: -1 for an absent lower bound, +1 for an absent upper, 0 none).
+CHECKED_COLUMNS: dict[str, tuple[str, int, int]] = {
+    "pd": ("bus", mp.PD, 0), "qd": ("bus", mp.QD, 0), "gs": ("bus", mp.GS, 0), "bs": ("bus", mp.BS, 0),
+    "vm0": ("bus", mp.VM, 0), "va0": ("bus", mp.VA, 0), "vmax": ("bus", mp.VMAX, 0), "vmin": ("bus", mp.VMIN, 0),
+    "pg0": ("gen", mp.PG, 0), "qg0": ("gen", mp.QG, 0), "qmax": ("gen", mp.QMAX, 1), "qmin": ("gen", mp.QMIN, -1),
+    "vg": ("gen", mp.VG, 0), "pmax": ("gen", mp.PMAX, 1), "pmin": ("gen", mp.PMIN, -1),
+    "r": ("branch", mp.BR_R, 0), "x": ("branch", mp.BR_X, 0), "b": ("branch", mp.BR_B, 0),
+    "rate_a": ("branch", mp.RATE_A, 1), "tap": ("branch", mp.TAP, 0), "shift": ("branch", mp.SHIFT, 0),
+    "angmin": ("branch", mp.ANGMIN, -1), "angmax": ("branch", mp.ANGMAX, 1),
+}
+
+
+def _fmt_value(v: float) -> str:
+    v = float(v)
+    if np.isnan(v):
+        return "NaN"
+    if np.isinf(v):
+        return "Inf" if v > 0 else "-Inf"
+    return f"{v:g}"
+
+
+def _where(case: MatpowerCase | None, source: str, table: str | None, row: int | None) -> str:
+    """``file:line: `` of row ``row`` (0-based) of ``table``, or ``file: `` where the line is unknown."""
+    line = case.row_line(table, row) if case is not None and table is not None and row is not None else 0
+    return f"{source}:{line}: " if line else f"{source}: "
+
+
+def _base_message(case: MatpowerCase | None, source: str, base) -> str:
+    line = case.field_lines.get("baseMVA", 0) if case is not None else 0
+    prefix = f"{source}:{line}: " if line else f"{source}: "
+    return f"{prefix}mpc.baseMVA = {_fmt_value(base)}: expected a finite number > 0 (the system MVA base)"
+
+
+def _check_structure(case: MatpowerCase) -> None:
+    """The columns :func:`from_case` needs to build the network at all: bus numbers (positive
+    integers), bus types (1-4), generator and branch bus numbers (integers), status flags (finite),
+    gencost MODEL and NCOST (integers); and ``baseMVA`` (finite, > 0).  Raises NetworkError naming
+    file, line, table, row and column."""
+    base = case.base_mva
+    if not (np.isfinite(base) and base > 0):
+        raise NetworkError(_base_message(case, case.path, base))
+
+    def refuse(table, col, ok, expected):
+        tab = case.tables[table]
+        if col >= tab.shape[1]:
+            return
+        v = tab[:, col]
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(~ok(v))
+        if bad.size:
+            k = int(bad[0])
+            bus = case.bus[k, mp.BUS_I] if table == "bus" else np.nan
+            label = f" (bus {int(bus)})" if np.isfinite(bus) and bus == np.round(bus) else ""
+            raise NetworkError(f"{_where(case, case.path, table, k)}mpc.{table} row {k + 1}{label}, column "
+                               f"{mp.column_name(table, col)} = {_fmt_value(v[k])}: expected {expected}")
+
+    def integer(v):
+        return np.isfinite(v) & (v == np.round(v))
+
+    refuse("bus", mp.BUS_I, lambda v: integer(v) & (v > 0), "a positive integer bus number")
+    refuse("bus", mp.BUS_TYPE, lambda v: np.isin(v, (mp.PQ, mp.PV, mp.REF, mp.NONE)),
+           "1 (PQ), 2 (PV), 3 (reference) or 4 (isolated)")
+    refuse("gen", mp.GEN_BUS, integer, "an integer bus number")
+    refuse("gen", mp.GEN_STATUS, np.isfinite, "a finite status (> 0 in service, else out of service)")
+    refuse("branch", mp.F_BUS, integer, "an integer bus number")
+    refuse("branch", mp.T_BUS, integer, "an integer bus number")
+    refuse("branch", mp.BR_STATUS, np.isfinite, "a finite status (> 0 in service, else out of service)")
+    if case.gencost is not None and case.gencost.size:
+        refuse("gencost", mp.MODEL, np.isfinite, "1 (piecewise linear) or 2 (polynomial)")
+        refuse("gencost", mp.NCOST, lambda v: integer(v) & (v >= 0), "a non-negative integer number of coefficients")
 
 
 def _cost_coefficients(case: MatpowerCase, gen_rows: np.ndarray) -> np.ndarray:
@@ -220,7 +396,14 @@ COST_SLICE = slice(mp.COST, None)
 
 
 def from_case(case: MatpowerCase) -> Network:
-    """Build the per-unit :class:`Network` of a parsed case (MATPOWER's ext2int conventions)."""
+    """Build the per-unit :class:`Network` of a parsed case (MATPOWER's ext2int conventions) and
+    validate it (:meth:`Network.validate`)."""
+    _check_structure(case)
+    with np.errstate(invalid="ignore", divide="ignore"):  # NaN passes through, validate() names it
+        return _build(case).validate()
+
+
+def _build(case: MatpowerCase) -> Network:
     bus, gen, branch = case.bus, case.gen, case.branch
     base = case.base_mva
     bus_ids_all = bus[:, mp.BUS_I].astype(int)
@@ -253,7 +436,7 @@ def from_case(case: MatpowerCase) -> Network:
     tap = br[:, mp.TAP].copy()
     tap[tap == 0] = 1.0
     rate = br[:, mp.RATE_A] / base
-    rate = np.where(rate > 0, rate, np.inf)
+    rate = np.where((rate > 0) | np.isnan(rate), rate, np.inf)  # NaN kept for validate() to name
     # MATPOWER's opf_setup: a branch is angle-constrained when either limit is non-zero and inside
     # (-360, 360) degrees; its limits then apply as given, with values beyond +-360 as +-inf.
     if br.shape[1] > mp.ANGMAX:
@@ -262,18 +445,16 @@ def from_case(case: MatpowerCase) -> Network:
         # ... and, as in MATPOWER's makeAang, a zero limit leaves that side unconstrained.
         angmin = np.where(limited & (lo_deg != 0) & (lo_deg > -360), np.deg2rad(lo_deg), -np.inf)
         angmax = np.where(limited & (hi_deg != 0) & (hi_deg < 360), np.deg2rad(hi_deg), np.inf)
+        angmin[np.isnan(lo_deg)], angmax[np.isnan(hi_deg)] = np.nan, np.nan  # for validate() to name
     else:
         angmin, angmax = np.full(len(br), -np.inf), np.full(len(br), np.inf)
-
-    if np.any((br[:, mp.BR_R] == 0) & (br[:, mp.BR_X] == 0)):
-        k = br_rows[(br[:, mp.BR_R] == 0) & (br[:, mp.BR_X] == 0)][0] + 1
-        raise NetworkError(f"{case.path}: mpc.branch row {k} has r = x = 0 (zero impedance)")
 
     return Network(
         name=case.name,
         source=case.path,
         base_mva=base,
         bus_ids=bus_ids,
+        bus_rows=np.flatnonzero(keep_bus),
         bus_type=b[:, mp.BUS_TYPE].astype(int),
         pd=b[:, mp.PD] / base,
         qd=b[:, mp.QD] / base,

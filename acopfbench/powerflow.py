@@ -42,6 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .acopf import largest_violation
 from .formulation import ACModel
 from .formulation import split_by_range
 from .network import Network
@@ -133,7 +134,7 @@ class PowerFlow:
     :meth:`solve` per (pg, vg, loads)."""
 
     def __init__(self, net: Network):
-        self.net = net
+        self.net = net.validate()
         self.model = ACModel(net)
         ybus, _, _ = net.ybus()
         self.ybus = sp.csr_matrix(ybus)
@@ -247,10 +248,11 @@ class PowerFlow:
         pg[self.slack_gen] = need_p[self.ref] - (others[self.ref] - pg_in[self.slack_gen])
         qg = split_reactive(net, need_q)
         gp, gq = m.balance(vm, va, pg, qg, pd, qd, flows)
-        mismatch = float(max(np.max(np.abs(gp)), np.max(np.abs(gq))))
+        mismatch = float(np.max(np.abs(np.r_[gp, gq])))  # NaN propagates
 
         def excess(x, lo, hi):
-            return float(max(0.0, np.max(x - hi, initial=0.0), np.max(lo - x, initial=0.0)))
+            with np.errstate(invalid="ignore"):
+                return largest_violation(x - hi, lo - x)
 
         pf, qf, pt, qt = flows
         lim = net.has_flow_limits
@@ -260,12 +262,12 @@ class PowerFlow:
             "vm": excess(vm, net.vmin, net.vmax),
             "qg": excess(qg, net.qmin, net.qmax),
             "pg_slack": excess(pg[sg], net.pmin[sg], net.pmax[sg]),
-            "flow": float(max(0.0, np.max(s - net.rate_a[lim], initial=0.0))),
+            "flow": largest_violation(s - net.rate_a[lim]),
         }
         return PowerFlowResult(
             converged=converged, iterations=it, vm=vm, va=va, pg=pg, qg=qg,
             slack_pg=float(np.sum(need_p[self.ref])), mismatch=mismatch, violations=violations,
-            max_violation=float(max(violations.values())), time_s=time.perf_counter() - t0,
+            max_violation=largest_violation(list(violations.values())), time_s=time.perf_counter() - t0,
         )
 
 

@@ -69,7 +69,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .acopf import FEASIBILITY_TOL, _mid
+from .acopf import FEASIBILITY_TOL, _mid, largest_violation
 from .formulation import take
 from .network import Network
 
@@ -241,6 +241,7 @@ class SOCRelaxation:
 
     def __init__(self, net: Network, options: dict | None = None):
         t0 = time.perf_counter()
+        net.validate()
         check_convex_cost(net)
         self.net = net
         self.options = dict(DEFAULT_IPOPT_OPTIONS)
@@ -368,13 +369,13 @@ class SOCRelaxation:
 
     def violation(self, x, pd, qd) -> float:
         """Largest violation (p.u., or p.u.^2 for the quadratic rows) of the constraints and
-        bounds at ``x``."""
+        bounds at ``x``; NaN where ``x`` holds NaN or inf (:func:`acopf.largest_violation`)."""
         _, g = self._eval(x, np.r_[pd, qd])
         g = np.asarray(g).ravel()
         x = np.asarray(x).ravel()
-        v = np.r_[self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx]
-        v = v[np.isfinite(v)]
-        return float(max(0.0, v.max() if v.size else 0.0))
+        with np.errstate(invalid="ignore"):  # inf - inf only at an infinite point: NaN
+            v = np.r_[self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx]
+        return largest_violation(v)
 
     def start(self, pd) -> np.ndarray:
         """IPOPT's initial point for loads ``pd``: ``w = 1``, ``wr = 1``, ``wi = 0`` (flat
@@ -409,7 +410,7 @@ class SOCRelaxation:
         x = np.asarray(sol["x"]).ravel()
         status = str(stats.get("return_status", "unknown"))
         finite = bool(np.all(np.isfinite(x))) and np.isfinite(float(sol["f"]))
-        viol = self.violation(x, pd, qd) if finite else np.inf
+        viol = self.violation(x, pd, qd) if finite else float("nan")
         success = status in _SUCCESS_STATUSES and finite and viol <= FEASIBILITY_TOL
         w, wr, wi = x[self.i_w], x[self.i_wr], x[self.i_wi]
         cone_gap = float(np.max(w[self.pair_f] * w[self.pair_t] - wr ** 2 - wi ** 2)) if self.n_pair else 0.0

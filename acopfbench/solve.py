@@ -4,8 +4,10 @@
 
 CASE is a bundled name (22, 39, 118, case22loop, ...) or a path to a MATPOWER ``.m`` file.  With
 ``--json`` one JSON object is printed (case, sizes, status, success, objective, iterations, times);
-otherwise a short human-readable summary.  Unreadable input exits with status 2 and one line on
-stderr; a failed solve exits with status 1 after printing its status.
+otherwise a short human-readable summary.  Unreadable or invalid input (any
+:class:`acopfbench.errors.InputError`) exits with status 2 and one line ``error: ...`` on stderr;
+a failed solve exits with status 1 after printing its status (objective and max_violation NaN
+where the returned point holds NaN or inf).
 """
 
 from __future__ import annotations
@@ -26,13 +28,18 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from .acopf import ACOPF
-    from .cases import load_case_for_cli
+    from .cases import load_case_for_cli, print_input_error
+    from .errors import InputError
 
     net = load_case_for_cli(args.case)
     if net is None:
         return 2
-    nlp = ACOPF(net)
-    res = nlp.solve(start=args.start, seed=args.seed)
+    try:
+        nlp = ACOPF(net)
+        res = nlp.solve(start=args.start, seed=args.seed)
+    except InputError as exc:
+        print_input_error(exc)
+        return 2
     out = {
         **net.summary(),
         "status": res.status,

@@ -82,17 +82,22 @@ def load_case(name_or_path: str | int) -> Network:
     return net
 
 
-def load_case_for_cli(name_or_path: str) -> Network | None:
-    """:func:`load_case` for command-line tools: on unreadable input print one line
-    ``error: <file:line: message>`` to stderr and return None (the caller exits with status 2)."""
+def print_input_error(exc: BaseException) -> None:
+    """Print ``error: <message>`` to stderr as exactly one line (the command-line tools' report of
+    an :class:`~acopfbench.errors.InputError`, before they exit with status 2)."""
     import sys
 
-    from ..matpower import MatpowerParseError
-    from ..network import NetworkError
+    print("error: " + " ".join(str(exc).split("\n")).strip(), file=sys.stderr)
+
+
+def load_case_for_cli(name_or_path: str) -> Network | None:
+    """:func:`load_case` for command-line tools: on unreadable input (any
+    :class:`~acopfbench.errors.InputError`) print one line ``error: <file:line: message>`` to
+    stderr and return None (the caller exits with status 2)."""
     try:
         return load_case(name_or_path)
-    except (UnknownCaseError, MatpowerParseError, NetworkError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except InputError as exc:
+        print_input_error(exc)
         return None
 
 
