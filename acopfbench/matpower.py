@@ -446,7 +446,7 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
                     before, after = rest.split(closer, 1)
                     body.append((lineno, before))
                     if after.strip() not in ("", ";"):
-                        raise MatpowerParseError(path, lineno, f"unexpected text {after.strip()!r} after '{closer}'")
+                        raise MatpowerParseError(path, lineno, f"unexpected text {_clip(after)} after '{closer}'")
                     break
                 body.append((lineno, rest))
                 if i >= len(lines):

@@ -414,15 +414,18 @@ def _build(case: MatpowerCase) -> Network:
     lookup = {b: i for i, b in enumerate(bus_ids.tolist())}
     known = set(bus_ids_all.tolist())
 
-    def _map(ids, what):
+    def _map(table, col):
+        ids = case.tables[table][:, col]
         for k, b in enumerate(ids):
             if int(b) not in known:
-                raise NetworkError(f"{case.path}: {what} row {k + 1} refers to bus {int(b)}, not in mpc.bus")
+                raise NetworkError(f"{_where(case, case.path, table, k)}mpc.{table} row {k + 1}, column "
+                                   f"{mp.column_name(table, col)} refers to bus {int(b)}, not in mpc.bus: "
+                                   f"expected the number of a bus of mpc.bus")
         return np.array([lookup.get(int(b), -1) for b in ids], dtype=int)
 
-    g_bus_all = _map(gen[:, mp.GEN_BUS], "mpc.gen")
-    f_all = _map(branch[:, mp.F_BUS], "mpc.branch")
-    t_all = _map(branch[:, mp.T_BUS], "mpc.branch")
+    g_bus_all = _map("gen", mp.GEN_BUS)
+    f_all = _map("branch", mp.F_BUS)
+    t_all = _map("branch", mp.T_BUS)
     g_rows = np.flatnonzero((gen[:, mp.GEN_STATUS] > 0) & (g_bus_all >= 0))
     br_rows = np.flatnonzero((branch[:, mp.BR_STATUS] > 0) & (f_all >= 0) & (t_all >= 0))
     b = bus[keep_bus]

@@ -358,3 +358,54 @@ def test_bad_primal_start_and_kind_refused(monkeypatch):
     with pytest.raises(ValueError, match="loads"):
         m.solve(pd=np.ones(8))
     assert not calls
+
+
+# ------------------------------------------------------------------------------------------------
+# 7. NaN at the returned point: NaN objective and violation, never 0.0 (max(0.0, nan) is 0.0)
+# ------------------------------------------------------------------------------------------------
+
+class _FakeSolver:
+    """Stands in for the IPOPT function: returns the given point with IPOPT's status."""
+
+    def __init__(self, x, status, f=0.0):
+        self.x, self.status, self.f = x, status, f
+
+    def __call__(self, **kw):
+        n_g = len(kw["lbg"])
+        return {"x": self.x, "f": self.f, "lam_g": np.zeros(n_g), "lam_x": np.zeros(len(self.x))}
+
+    def stats(self):
+        return {"return_status": self.status, "iter_count": 3, "t_wall_total": 1e-3}
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_nan_or_inf_point_reports_nan(monkeypatch, bad):
+    m = _acopf(BASE_MATPOWER / "case9.m")
+    good = m.solve()
+    x = good.x.copy()
+    x[m.i_vm.start + 3] = bad
+    assert np.isnan(m.violation(x, m.net.pd, m.net.qd))
+    monkeypatch.setattr(m, "solver", lambda *a, **k: _FakeSolver(x, "Solve_Succeeded", f=good.objective))
+    r = m.solve()
+    assert r.status == "Solve_Succeeded" and not r.success  # IPOPT's word is not enough
+    assert np.isnan(r.objective) and np.isnan(r.max_violation)
+
+
+def test_ipopt_stopping_before_evaluation_reports_nan(monkeypatch):
+    """NaN in a branch's r or in a cost coefficient (built past Network.validate, which refuses
+    both): IPOPT stops at Invalid_Number_Detected with x = 0 and f = 0.0; the result says NaN
+    where the values at that point are NaN, and never success."""
+    from acopfbench.network import Network
+
+    net = read_network(BASE_MATPOWER / "case9.m")
+    monkeypatch.setattr(Network, "validate", lambda self: self)
+    r_bad, cost_bad = net.r.copy(), net.cost.copy()
+    r_bad[2], cost_bad[1, 1] = np.nan, np.nan
+    with np.errstate(invalid="ignore"):
+        res_r = ACOPF(dataclasses.replace(net, r=r_bad)).solve()
+    assert res_r.status == "Invalid_Number_Detected" and not res_r.success
+    assert np.isnan(res_r.objective) and np.isnan(res_r.max_violation)
+    res_c = ACOPF(dataclasses.replace(net, cost=cost_bad)).solve()
+    assert res_c.status == "Invalid_Number_Detected" and not res_c.success
+    assert np.isnan(res_c.objective)
+    assert res_c.max_violation > 1.0  # x = 0: the loads are not served (a real, finite violation)

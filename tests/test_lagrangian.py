@@ -217,3 +217,19 @@ def test_single_branch_network_wb2(tmp_path):
         assert lag.n_lim == 0
         assert _residual(lag, r) < STAT_RTOL
         assert lag.solve(r.lam_p, r.lam_q, r.pd, r.qd).success
+
+
+def test_nan_network_reports_nan_value(monkeypatch):
+    """NaN in a branch's r (past Network.validate): IPOPT stops before evaluating, with f = 0.0;
+    the result's value is NaN and it is not a success."""
+    from acopfbench.network import Network
+
+    net = _net("22")
+    monkeypatch.setattr(Network, "validate", lambda self: self)
+    r = net.r.copy()
+    r[0] = np.nan
+    with np.errstate(invalid="ignore"):
+        lag = PartialLagrangian(dataclasses.replace(net, r=r))
+    res = lag.solve(np.ones(net.n_bus), np.zeros(net.n_bus))
+    assert res.status == "Invalid_Number_Detected" and not res.success
+    assert np.isnan(res.value)

@@ -220,6 +220,45 @@ def test_missing_file(tmp_path):
         read_case(tmp_path / "nope.m")
 
 
+def test_invalid_utf8_names_byte_offset(tmp_path):
+    data = TINY.encode()
+    offset = data.index(b"mpc.gen")  # start of line 8
+    p = tmp_path / "latin.m"
+    p.write_bytes(data[:offset] + b"% caf\xe9\n" + data[offset:])
+    with pytest.raises(MatpowerParseError, match=rf"invalid UTF-8 at byte offset {offset + 5} \(byte 0xe9\)") as exc:
+        read_case(p)
+    _assert_at(exc, p, 8)
+
+
+def test_utf8_comment_is_read(tmp_path):
+    p = tmp_path / "utf8.m"
+    p.write_bytes(TINY.replace("function mpc = tiny\n", "function mpc = tiny\n% caf\u00e9 \u2013 ok\n").encode("utf-8"))
+    assert read_case(p).bus.shape == (2, 13)
+
+
+@pytest.mark.parametrize("stmt, where", [
+    ("mpc.baseMVA = " + "(" * 5000 + "100" + ")" * 5000 + ";", "cannot evaluate"),
+    ("mpc.bus(2,3) = " + "(" * 5000 + "1" + ")" * 5000 + ";", "cannot apply"),
+    ("mpc.extra = [" + "(" * 5000 + "1" + ")" * 5000 + "];", "table entry"),
+    ("mpc.baseMVA = " + "-" * 5000 + "100;", "cannot evaluate"),
+    ("mpc.bus(2,3) = " + "[" * 5000 + "1" + "]" * 5000 + ";", "cannot apply"),
+], ids=["parentheses", "assignment", "table-entry", "unary-minus", "brackets"])
+def test_deep_nesting_is_a_parse_error_not_recursion(tmp_path, stmt, where):
+    p = _write(tmp_path, TINY + stmt + "\n")
+    with pytest.raises(MatpowerParseError, match=f"{where}.*nested deeper than {mp.MAX_NESTING} levels") as exc:
+        read_case(p)
+    _assert_at(exc, p, TINY_LINES + 1)
+    assert len(str(exc.value)) - len(str(p)) < 400  # the 10000-character expression is shortened
+
+
+def test_nesting_up_to_the_limit_evaluates():
+    depth = mp.MAX_NESTING
+    assert mp.evaluate("(" * depth + "2" + ")" * depth) == 2
+    assert mp.evaluate("-" * depth + "3") == (-3 if depth % 2 else 3)
+    with pytest.raises(ValueError, match="nested deeper"):
+        mp.evaluate("(" * (depth + 1) + "2" + ")" * (depth + 1))
+
+
 # ------------------------------------------------------------------------------------------------
 # Writer
 # ------------------------------------------------------------------------------------------------

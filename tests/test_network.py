@@ -3,6 +3,9 @@ and the cases it refuses."""
 
 from __future__ import annotations
 
+import dataclasses
+import re
+
 import numpy as np
 import pytest
 
@@ -203,3 +206,88 @@ def test_fingerprint_tracks_the_problem_not_the_name(tmp_path):
     b = read_network(_case9_variant(tmp_path, name="renamed.m"))
     c = read_network(_case9_variant(tmp_path, "mpc.bus(5,3) = 91;\n", name="other.m"))
     assert a.fingerprint() == b.fingerprint() != c.fingerprint()
+
+
+# ------------------------------------------------------------------------------------------------
+# Network.validate(): values no solver can model, each named by file:line, table, row and column
+# (case9's lines: baseMVA 24, bus rows 29-37, gen rows 43-45, branch rows 51-59, gencost 67-69)
+# ------------------------------------------------------------------------------------------------
+
+INVALID = [
+    # (id, statement(s) appended to case9 or (old, new) replacement, expected message start after "file:")
+    ("nan-pd", "mpc.bus(5,3) = NaN;", r"33: mpc\.bus row 5 \(bus 5\), column PD = NaN: expected a finite number$"),
+    ("inf-qd", "mpc.bus(7,4) = Inf;", r"35: mpc\.bus row 7 \(bus 7\), column QD = Inf: expected a finite number$"),
+    ("nan-vm", "mpc.bus(2,8) = NaN;", r"30: mpc\.bus row 2 \(bus 2\), column VM = NaN"),
+    ("vmax-below-vmin", "mpc.bus(4,12) = 0.8;",
+     r"32: mpc\.bus row 4 \(bus 4\), column VMIN = 0\.9 is above VMAX = 0\.8: expected VMIN <= VMAX$"),
+    ("nan-vmin", "mpc.bus(9,13) = NaN;", r"37: mpc\.bus row 9 \(bus 9\), column VMIN = NaN"),
+    ("base-zero", ("mpc.baseMVA = 100;", "mpc.baseMVA = 0;"),
+     r"24: mpc\.baseMVA = 0: expected a finite number > 0"),
+    ("base-negative", ("mpc.baseMVA = 100;", "mpc.baseMVA = -100;"), r"24: mpc\.baseMVA = -100: expected"),
+    ("base-nan", ("mpc.baseMVA = 100;", "mpc.baseMVA = NaN;"), r"24: mpc\.baseMVA = NaN: expected"),
+    ("pmin-above-pmax", "mpc.gen(2,10) = 500;",
+     r"44: mpc\.gen row 2 \(generator at bus 2\), column PMIN = 500 is above PMAX = 300: expected PMIN <= PMAX$"),
+    ("qmin-above-qmax", "mpc.gen(3,5) = 400;",
+     r"45: mpc\.gen row 3 \(generator at bus 3\), column QMIN = 400 is above QMAX = 300: expected QMIN <= QMAX$"),
+    ("pmax-minus-inf", "mpc.gen(1,9) = -Inf;", r"43: mpc\.gen row 1 \(generator at bus 1\), column PMAX = -Inf: "
+                                               r"expected a finite number \(or Inf: no upper limit\)$"),
+    ("nan-vg", "mpc.gen(1,6) = NaN;", r"43: mpc\.gen row 1 \(generator at bus 1\), column VG = NaN"),
+    ("nan-gen-status", "mpc.gen(2,8) = NaN;", r"44: mpc\.gen row 2, column GEN_STATUS = NaN: expected a finite status"),
+    ("nan-r", "mpc.branch(3,3) = NaN;", r"53: mpc\.branch row 3 \(bus 5 - bus 6\), column BR_R = NaN: expected a finite"),
+    ("nan-x", "mpc.branch(9,4) = NaN;", r"59: mpc\.branch row 9 \(bus 9 - bus 4\), column BR_X = NaN"),
+    ("nan-rate-a", "mpc.branch(2,6) = NaN;", r"52: mpc\.branch row 2 \(bus 4 - bus 5\), column RATE_A = NaN"),
+    ("nan-tap", "mpc.branch(4,9) = NaN;", r"54: mpc\.branch row 4 \(bus 3 - bus 6\), column TAP = NaN"),
+    ("nan-angmin", "mpc.branch(2,12) = NaN;", r"52: mpc\.branch row 2 \(bus 4 - bus 5\), column ANGMIN = NaN"),
+    ("nan-angmax", "mpc.branch(2,13) = NaN;", r"52: mpc\.branch row 2 \(bus 4 - bus 5\), column ANGMAX = NaN"),
+    ("zero-impedance", "mpc.branch(5,3) = 0;\nmpc.branch(5,4) = 0;",
+     r"55: mpc\.branch row 5 \(bus 6 - bus 7\), columns BR_R = BR_X = 0 \(zero impedance\): expected a non-zero"),
+    ("self-loop", "mpc.branch(1,2) = 1;",
+     r"51: mpc\.branch row 1 \(bus 1 - bus 1\), columns F_BUS = T_BUS = 1: expected a branch between two"),
+    ("branch-to-unknown-bus", "mpc.branch(6,2) = 99;", r"56: mpc\.branch row 6, column T_BUS refers to bus 99, not in mpc\.bus: expected the number"),
+    ("nan-branch-end", "mpc.branch(6,2) = NaN;", r"56: mpc\.branch row 6, column T_BUS = NaN: expected an integer"),
+    ("bus-type", "mpc.bus(2,2) = 7;", r"30: mpc\.bus row 2 \(bus 2\), column BUS_TYPE = 7: expected 1 \(PQ\)"),
+    ("nan-cost", "mpc.gencost(2,6) = NaN;",
+     r"68: mpc\.gencost row 2 \(generator at bus 2\), column COST\+1 \(column 6\), the coefficient of pg\^1, = NaN"),
+    ("nan-ncost", "mpc.gencost(3,4) = NaN;", r"69: mpc\.gencost row 3, column NCOST = NaN: expected a non-negative"),
+]
+
+
+@pytest.mark.parametrize("change, expected", [c[1:] for c in INVALID], ids=[c[0] for c in INVALID])
+def test_invalid_values_refused_naming_file_line_row_column(tmp_path, change, expected):
+    p = (_case9_variant(tmp_path, replace=change) if isinstance(change, tuple)
+         else _case9_variant(tmp_path, change + "\n"))
+    with pytest.raises(NetworkError) as exc:
+        read_network(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}:"), msg
+    assert re.match(expected, msg[len(str(p)) + 1:]), msg
+    assert "\n" not in msg
+
+
+def test_unlimited_bounds_may_be_infinite(tmp_path):
+    net = read_network(_case9_variant(tmp_path, "mpc.gen(1,9) = Inf;\nmpc.gen(2,5) = -Inf;\n"
+                                                "mpc.gen(2,4) = Inf;\nmpc.branch(2,6) = Inf;\n"))
+    assert net.pmax[0] == np.inf and net.qmin[1] == -np.inf and net.qmax[1] == np.inf
+    assert not net.has_flow_limits[1]
+
+
+def test_every_solver_validates_its_network():
+    """A network changed after it was read is checked again by each solver that takes it."""
+    from acopfbench.acopf import ACOPF
+    from acopfbench.lagrangian import PartialLagrangian
+    from acopfbench.powerflow import PowerFlow
+    from acopfbench.relaxation import SOCRelaxation
+
+    net = read_network(CASE9)
+    r = net.r.copy()
+    r[2] = np.nan
+    bad = dataclasses.replace(net, r=r)
+    for solver in (ACOPF, PartialLagrangian, SOCRelaxation, PowerFlow):
+        with pytest.raises(NetworkError, match=r"case9\.m:53: mpc\.branch row 3 \(bus 5 - bus 6\), column BR_R = "
+                                               r"NaN \(in the network\): expected a finite number"):
+            solver(bad)
+    swapped = dataclasses.replace(net, vmin=net.vmax, vmax=net.vmin)
+    with pytest.raises(NetworkError, match=r"row 1 \(bus 1\), column VMIN = 1\.1 is above VMAX = 0\.9 "
+                                           r"\(per unit, in the network\)"):
+        ACOPF(swapped)
+    assert net.validate() is net

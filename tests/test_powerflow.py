@@ -339,3 +339,19 @@ def test_reference_bus_without_generator_is_refused():
         pg0=net.pg0[keep], qg0=net.qg0[keep], cost=net.cost[keep])
     with pytest.raises(ValueError, match="reference bus"):
         PowerFlow(bare)
+
+
+def test_nan_network_reports_nan_violations(monkeypatch):
+    """With a NaN admittance (past Network.validate, which refuses it) the mismatch and the
+    violations are NaN, never 0.0, and the power flow is not converged."""
+    from acopfbench.network import Network
+
+    net = _net(str(BASE / "case9.m"))
+    monkeypatch.setattr(Network, "validate", lambda self: self)
+    r = net.r.copy()
+    r[2] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pf = PowerFlow(dataclasses.replace(net, r=r)).solve(net.pg0)
+    assert not pf.converged
+    assert np.isnan(pf.mismatch) and np.isnan(pf.max_violation) and np.isnan(pf.violations["flow"])

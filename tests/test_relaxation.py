@@ -193,3 +193,21 @@ def test_single_pair_network_bound_is_exact(tmp_path, extra):
     assert res.lower_bound == pytest.approx(WB2_GLOBAL, rel=1e-6)
     sampled = rel.solve(1.002 * net.pd, 1.002 * net.qd)  # the dataset build's kind of call
     assert sampled.success and sampled.lower_bound > res.lower_bound
+
+
+def test_nan_point_reports_nan(monkeypatch):
+    net = load_case("22")
+    rel = SOCRelaxation(net)
+    x = rel.start(net.pd)
+    assert np.isfinite(rel.violation(x, net.pd, net.qd))
+    x[rel.i_wr.start] = np.nan
+    assert np.isnan(rel.violation(x, net.pd, net.qd))  # it was max(0.0, finite entries only)
+    from acopfbench.network import Network
+
+    monkeypatch.setattr(Network, "validate", lambda self: self)
+    r = net.r.copy()
+    r[0] = np.nan
+    with np.errstate(invalid="ignore"):
+        res = SOCRelaxation(dataclasses.replace(net, r=r)).solve()
+    assert res.status == "Invalid_Number_Detected" and not res.success
+    assert np.isnan(res.lower_bound) and np.isnan(res.max_violation)
