@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .acopf import DEFAULT_IPOPT_OPTIONS, NLPBase, Start, flat_start, make_start
+from .formulation import take
 from .network import Network
 
 #: IPOPT options of the Lagrangian solves (a bound on iterations: a minimiser that is not found
@@ -100,9 +101,9 @@ class PartialLagrangian(NLPBase):
         self.cost_expr = m.cost(self.pg)
         self.f = self.cost_expr + ca.dot(self.mup_sym, gp) + ca.dot(self.muq_sym, gq)
         pf, qf, pt, qt = flows
-        lim = self.lim.tolist()
-        rate2 = net.rate_a[self.lim] ** 2
-        rows, lbg, ubg = [pf[lim] ** 2 + qf[lim] ** 2, pt[lim] ** 2 + qt[lim] ** 2], \
+        lim = self.lim
+        rate2 = net.rate_a[lim] ** 2
+        rows, lbg, ubg = [take(pf, lim) ** 2 + take(qf, lim) ** 2, take(pt, lim) ** 2 + take(qt, lim) ** 2], \
             [np.full(2 * len(lim), -np.inf)], [np.r_[rate2, rate2]]
         if angle_diff_bound is not None:
             angl = np.arange(net.n_branch)
@@ -111,7 +112,7 @@ class PartialLagrangian(NLPBase):
         else:
             angl = self.angl
             lo, hi = net.angmin[angl], net.angmax[angl]
-        rows.append(self.va[net.f_bus[angl].tolist()] - self.va[net.t_bus[angl].tolist()])
+        rows.append(take(self.va, net.f_bus[angl]) - take(self.va, net.t_bus[angl]))
         lbg.append(lo)
         ubg.append(hi)
         self.n_lim, self.ang_rows = len(lim), angl
@@ -123,6 +124,7 @@ class PartialLagrangian(NLPBase):
         self.p = ca.vertcat(self.pd_sym, self.qd_sym, self.mup_sym, self.muq_sym)
         self.nlp = {"x": self.x, "p": self.p, "f": self.f, "g": self.g}
         self._cost_fn = ca.Function("cost", [self.x], [self.cost_expr])
+        self._value_fn = ca.Function("lagrangian_value", [self.x, self.p], [self.f])
         lam_h = ca.SX.sym("lam_h", self.g.numel())
         lam_x = ca.SX.sym("lam_x", self.nx)
         stat = ca.gradient(self.f, self.x) + ca.mtimes(ca.jacobian(self.g, self.x).T, lam_h) + lam_x
@@ -163,9 +165,13 @@ class PartialLagrangian(NLPBase):
         va, vm, pg, qg = self.unpack(x)
         status = str(stats.get("return_status", "unknown"))
         finite = bool(np.all(np.isfinite(x)))
+        # evaluated at the returned point (IPOPT's f is 0.0 when it stops before evaluating); NaN
+        # at a NaN/inf point
+        value = float(self._value_fn(x, p)) if finite else float("nan")
+        cost = float(self._cost_fn(x)) if finite else float("nan")
         return LagrangianResult(
-            status=status, success=status in _SUCCESS and finite,
-            value=float(sol["f"]), cost=float(self._cost_fn(x)) if finite else float("nan"),
+            status=status, success=status in _SUCCESS and finite and np.isfinite(value),
+            value=value, cost=cost,
             vm=vm, va=va, pg=pg, qg=qg, iterations=int(stats.get("iter_count", -1)),
             solve_time_s=float(stats.get("t_wall_total", np.nan)), start=st.kind,
             options=self.merged_options(options),

@@ -69,7 +69,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .acopf import FEASIBILITY_TOL, _mid
+from .acopf import FEASIBILITY_TOL, _mid, largest_violation
+from .formulation import take
 from .network import Network
 
 #: IPOPT options for every relaxation solve unless overridden (logged with every result).  The
@@ -240,6 +241,7 @@ class SOCRelaxation:
 
     def __init__(self, net: Network, options: dict | None = None):
         t0 = time.perf_counter()
+        net.validate()
         check_convex_cost(net)
         self.net = net
         self.options = dict(DEFAULT_IPOPT_OPTIONS)
@@ -297,7 +299,7 @@ class SOCRelaxation:
         st = flows[2] ** 2 + flows[3] ** 2
         rate2 = net.rate_a[lim] ** 2
 
-        wf, wt = w[pf_.tolist()], w[pt_.tolist()]
+        wf, wt = take(w, pf_), take(w, pt_)
         cone = wr ** 2 + wi ** 2 - wf * wt
 
         # angle limits per pair
@@ -305,9 +307,9 @@ class SOCRelaxation:
         self.pair_angmin, self.pair_angmax = lo, hi
         ang = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= np.pi))
         self.ang = ang
-        ang_l = ang.tolist()
-        g_ang = ca.vertcat(np.sin(hi[ang]) * wr[ang_l] - np.cos(hi[ang]) * wi[ang_l],
-                           np.cos(lo[ang]) * wi[ang_l] - np.sin(lo[ang]) * wr[ang_l])
+        wr_a, wi_a = take(wr, ang), take(wi, ang)
+        g_ang = ca.vertcat(np.sin(hi[ang]) * wr_a - np.cos(hi[ang]) * wi_a,
+                           np.cos(lo[ang]) * wi_a - np.sin(lo[ang]) * wr_a)
 
         # lifted nonlinear cuts (PowerModels' cut_complex_product_and_angle_difference)
         vmin, vmax = net.vmin, net.vmax
@@ -317,9 +319,8 @@ class SOCRelaxation:
         vf_lb, vf_ub, vt_lb, vt_ub = vmin[i_], vmax[i_], vmin[j_], vmax[j_]
         phi, d = 0.5 * (hi[lnc] + lo[lnc]), 0.5 * (hi[lnc] - lo[lnc])
         sfv, stv = vf_lb + vf_ub, vt_lb + vt_ub
-        lnc_l = lnc.tolist()
-        proj = sfv * stv * (np.cos(phi) * wr[lnc_l] + np.sin(phi) * wi[lnc_l])
-        wfl, wtl = w[i_.tolist()], w[j_.tolist()]
+        proj = sfv * stv * (np.cos(phi) * take(wr, lnc) + np.sin(phi) * take(wi, lnc))
+        wfl, wtl = take(w, i_), take(w, j_)
         c1 = proj - vt_ub * np.cos(d) * stv * wfl - vf_ub * np.cos(d) * sfv * wtl
         c2 = proj - vt_lb * np.cos(d) * stv * wfl - vf_lb * np.cos(d) * sfv * wtl
         b1 = vf_ub * vt_ub * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)
@@ -368,13 +369,13 @@ class SOCRelaxation:
 
     def violation(self, x, pd, qd) -> float:
         """Largest violation (p.u., or p.u.^2 for the quadratic rows) of the constraints and
-        bounds at ``x``."""
+        bounds at ``x``; NaN where ``x`` holds NaN or inf (:func:`acopf.largest_violation`)."""
         _, g = self._eval(x, np.r_[pd, qd])
         g = np.asarray(g).ravel()
         x = np.asarray(x).ravel()
-        v = np.r_[self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx]
-        v = v[np.isfinite(v)]
-        return float(max(0.0, v.max() if v.size else 0.0))
+        with np.errstate(invalid="ignore"):  # inf - inf only at an infinite point: NaN
+            v = np.r_[self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx]
+        return largest_violation(v)
 
     def start(self, pd) -> np.ndarray:
         """IPOPT's initial point for loads ``pd``: ``w = 1``, ``wr = 1``, ``wi = 0`` (flat
@@ -409,7 +410,7 @@ class SOCRelaxation:
         x = np.asarray(sol["x"]).ravel()
         status = str(stats.get("return_status", "unknown"))
         finite = bool(np.all(np.isfinite(x))) and np.isfinite(float(sol["f"]))
-        viol = self.violation(x, pd, qd) if finite else np.inf
+        viol = self.violation(x, pd, qd) if finite else float("nan")
         success = status in _SUCCESS_STATUSES and finite and viol <= FEASIBILITY_TOL
         w, wr, wi = x[self.i_w], x[self.i_wr], x[self.i_wi]
         cone_gap = float(np.max(w[self.pair_f] * w[self.pair_t] - wr ** 2 - wi ** 2)) if self.n_pair else 0.0
