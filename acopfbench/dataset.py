@@ -19,12 +19,16 @@ Pipeline for one network (:func:`build_dataset`):
    multipliers is stored for each configured Lagrangian variant (the second network's target).
 4. **Certificate**: the SOC relaxation's lower bound per sample, ``gap = (f_global - f_lower) /
    f_global``; the global label is ``certified`` when ``gap <= 1e-4``.
-5. **Storage** (:class:`DatasetStore`): Parquet shards of ``shard_size`` consecutive samples under
-   ``<cache>/<case>-<key>/``, each written to a temporary name and renamed (atomic), so a killed
-   build leaves nothing that is later read as complete and a rerun resumes at the first missing
-   shard.  The key hashes everything that changes the content (network, sampler, solver options,
-   Lagrangian variants, relaxation, discovery settings, schema and package version); the dataset
-   size is not part of it, so a larger dataset reuses the shards of a smaller one.
+5. **Storage** (:class:`acopfbench.store.DatasetStore`): Parquet shards of ``shard_size``
+   consecutive samples under ``<cache>/<case>-<key>/``, each written to its writer's temporary name
+   and renamed (atomic), with Parquet page checksums and its SHA-256 recorded in ``manifest.json``;
+   every file is verified before it is used, and one that fails (altered, truncated, unknown to
+   the manifest) is reported and rebuilt, or, in a read-only cache, refused with
+   :class:`~acopfbench.errors.CacheIntegrityError`.  A build holds the folder's lock, so two builds
+   of one dataset run one after the other and a rerun resumes at the first missing shard.  The key
+   hashes everything that changes the content (network, sampler, solver options, relaxation,
+   discovery settings, schema and package version); the dataset size is not part of it, so a
+   larger dataset reuses the shards of a smaller one.
 6. **Parallel**: shards are labelled by one process per core through joblib (one IPOPT each,
    ``OMP_NUM_THREADS=1``), or on a Dask cluster through joblib's dask backend
    (``backend="dask"``, ``scheduler_address``).
@@ -34,24 +38,29 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from . import __version__
 from .acopf import (ACOPF, DEFAULT_IPOPT_OPTIONS, WARM_START_OPTIONS, SolveResult, primal_start,
                     warm_start)
-from .discovery import discover, same_point
+from .discovery import OBJ_RTOL, discover, same_point
+from .errors import CacheIntegrityError, ConfigError, DatasetError
 from .network import Network
+from .store import DatasetStore
 
-SCHEMA_VERSION = 1
+log = logging.getLogger(__name__)
+
+#: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
+SCHEMA_VERSION = 2
 CERTIFIED_GAP = 1e-4
 
 #: Per-case defaults of the paper: +-1 % for the 22-bus, +-0.5 % for the 118-bus network.
@@ -73,6 +82,15 @@ class DatasetSpec:
     acopf_options: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT_OPTIONS))
     warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
     shard_size: int = 100
+
+    def __post_init__(self):
+        for key, value in (("data.n_samples", self.n_samples), ("data.shard_size", self.shard_size)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the number of load samples"
+                                  f"{' per Parquet shard' if key == 'data.shard_size' else ''})")
+        if not 0 <= self.variation < 1:
+            raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
+                              f"so v must be in [0, 1)")
 
     def content(self) -> dict:
         """The content-defining settings (JSON-serialisable)."""
@@ -183,24 +201,62 @@ def _track(nlp: ACOPF, branch: Branch, pd, qd, spec: DatasetSpec) -> tuple[Solve
     return res, "primal"
 
 
+def _nearest_nominal(objective: float, branches: list[Branch]) -> set[int]:
+    """Positions of the nominal branches whose objective is nearest to ``objective`` (ties within
+    the discovery's tolerance all count)."""
+    d = np.array([abs(objective - br.objective) for br in branches])
+    return {j for j in range(len(branches)) if d[j] <= d.min() + OBJ_RTOL * max(1.0, abs(objective))}
+
+
+def landed_on(b: int, tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> int | None:
+    """The label guard: the branch ``j != b`` whose KKT point the retry of branch ``b`` (any
+    attempt but the primal-dual continuation ``"warm"``: the primal start at its nominal voltages,
+    the flat start of the nominal global branch) reached instead of its own, or None.
+
+    The solution belongs to branch ``j`` when its objective is nearer to branch ``j``'s nominal
+    objective than to ``b``'s, or when it is the same point (objective and voltages,
+    :func:`~acopfbench.discovery.same_point`) as branch ``j``'s own continuation at this sample;
+    that continuation counts only when it succeeded and its objective is nearest to ``j``'s."""
+    res = tries[b][0]
+    near = _nearest_nominal(res.objective, branches)
+    if b not in near:
+        return min(near)
+    for j, (other, o_attempt) in enumerate(tries):
+        if (j != b and o_attempt == "warm" and other.success and j in _nearest_nominal(other.objective, branches)
+                and same_point(res, other)):
+            return j
+    return None
+
+
 def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Label the samples ``indices``: (samples table, solutions table), see :func:`build_dataset`."""
+    """Label the samples ``indices``: (samples table, solutions table), see :func:`build_dataset`.
+
+    Branch statuses: ``ok``; ``failed`` (IPOPT's status in ``ipopt_status``); ``merged_with_<j>``
+    (the same point as the cheaper branch ``j``: the branch vanished); ``landed_on_branch_<j>``
+    (a retry reached branch ``j``'s point, see :func:`landed_on`)."""
     ctx = _context(spec)
     nlp: ACOPF = ctx["acopf"]
     pds, qds = sample_loads(spec.net, indices, spec.variation, spec.seed)
     sample_rows, sol_rows = [], []
     for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
-        results: list[tuple[SolveResult, str, str]] = []
+        tries: list[tuple[SolveResult, str]] = []
         for br in branches:
             res, attempt = _track(nlp, br, pd_, qd_, spec)
             if br.index == 0 and not res.success:
                 res, attempt = nlp.solve(pd_, qd_, start="flat"), "flat"
+            tries.append((res, attempt))
+        results: list[tuple[SolveResult, str, str]] = []
+        for b, (res, attempt) in enumerate(tries):
             status = "ok" if res.success else "failed"
             if res.success:
-                for j, (other, _, ost) in enumerate(results):
-                    if ost == "ok" and same_point(res, other):
-                        status = f"merged_with_{j}"
-                        break
+                j = landed_on(b, tries, branches) if attempt != "warm" else None
+                if j is not None:
+                    status = f"landed_on_branch_{j}"
+                else:
+                    for j, (other, _, ost) in enumerate(results):
+                        if ost == "ok" and same_point(res, other):
+                            status = f"merged_with_{j}"
+                            break
             results.append((res, attempt, status))
         ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
         have_global = bool(ok) and results[0][2] == "ok"
@@ -265,8 +321,9 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
 
 
 def _process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_dir: str):
-    """Worker entry: label one shard (if missing) and add its missing Lagrangian-target files, each
-    written atomically; returns (shard, n_samples, seconds)."""
+    """Worker entry: label one shard (unless its label files verify) and add its Lagrangian-target
+    files that do not verify, each written atomically and recorded in the manifest; returns
+    (shard, n_samples, seconds)."""
     t0 = time.perf_counter()
     store = DatasetStore(Path(store_dir))
     lo = shard * spec.shard_size
@@ -277,87 +334,11 @@ def _process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_
         samples, sols = label_samples(spec, branches, idx)
         store.write_shard(shard, samples, sols)
     for v in spec.lagrangian_variants:
-        path = store.variant_path(shard, v, spec.variant_key(v))
-        if not path.exists():
-            store.write_frame(lagrangian_targets(spec, sols, samples, v), path,
+        vkey = spec.variant_key(v)
+        if not store.has_variant(shard, v, vkey):
+            store.write_frame(lagrangian_targets(spec, sols, samples, v), store.variant_path(shard, v, vkey),
                               {"variant": spec.variant_content(v)})
     return shard, len(idx), time.perf_counter() - t0
-
-
-# ------------------------------------------------------------------------------------------------
-# storage
-# ------------------------------------------------------------------------------------------------
-
-class DatasetStore:
-    """One dataset's directory: ``meta.json``, ``branches.npz`` and Parquet shards."""
-
-    def __init__(self, root: Path):
-        self.root = Path(root)
-
-    def shard_paths(self, shard: int) -> tuple[Path, Path]:
-        return (self.root / f"shard-{shard:05d}.samples.parquet", self.root / f"shard-{shard:05d}.solutions.parquet")
-
-    def has_shard(self, shard: int) -> bool:
-        return all(p.exists() for p in self.shard_paths(shard))
-
-    def variant_path(self, shard: int, variant: str, vkey: str) -> Path:
-        return self.root / f"shard-{shard:05d}.lag-{variant}-{vkey}.parquet"
-
-    def has_variant(self, shard: int, variant: str, vkey: str) -> bool:
-        return self.variant_path(shard, variant, vkey).exists()
-
-    def write_frame(self, df: pd.DataFrame, path: Path, extra_meta: dict | None = None) -> None:
-        """Write one Parquet file atomically (temporary name, then rename), metadata attached."""
-        meta = self.read_meta() if (self.root / "meta.json").exists() else {}
-        meta.update(extra_meta or {})
-        table = pa.Table.from_pandas(df, preserve_index=False)
-        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
-                                               b"acopfbench": json.dumps(meta, default=str).encode()})
-        tmp = path.with_suffix(f".tmp-{os.getpid()}")
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)  # atomic: a file is either complete or absent
-
-    def write_shard(self, shard: int, samples: pd.DataFrame, solutions: pd.DataFrame) -> None:
-        # the solutions file is renamed last; has_shard needs both
-        for df, path in zip((samples, solutions), self.shard_paths(shard)):
-            self.write_frame(df, path)
-
-    def write_json(self, name: str, obj) -> None:
-        tmp = self.root / f"{name}.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=str))
-        os.replace(tmp, self.root / name)
-
-    def read_meta(self) -> dict:
-        return json.loads((self.root / "meta.json").read_text())
-
-    def write_branches(self, branches: list[Branch], info: dict) -> None:
-        arrays = {}
-        for b in branches:
-            arrays[f"x{b.index}"], arrays[f"lam_x{b.index}"], arrays[f"lam_g{b.index}"] = b.x, b.lam_x, b.lam_g
-        tmp = self.root / f"branches.tmp-{os.getpid()}.npz"
-        np.savez(tmp, **arrays)
-        os.replace(tmp, self.root / "branches.npz")
-        self.write_json("branches.json", info)
-
-    def read_branches(self) -> list[Branch] | None:
-        if not ((self.root / "branches.npz").exists() and (self.root / "branches.json").exists()):
-            return None
-        info = json.loads((self.root / "branches.json").read_text())
-        arr = np.load(self.root / "branches.npz")
-        return [Branch(index=o["index"], objective=o["objective"], found_by=o["found_by"], x=arr[f"x{o['index']}"],
-                       lam_x=arr[f"lam_x{o['index']}"], lam_g=arr[f"lam_g{o['index']}"]) for o in info["branches"]]
-
-    def read(self, shards, variants: dict[str, str] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """Samples and solutions of ``shards``, with the Lagrangian targets of ``variants``
-        (variant -> key) joined on (sample, branch)."""
-        shards = list(shards)
-        s = [pd.read_parquet(self.shard_paths(k)[0]) for k in shards]
-        o = [pd.read_parquet(self.shard_paths(k)[1]) for k in shards]
-        sol = pd.concat(o, ignore_index=True)
-        for v, vk in (variants or {}).items():
-            lag = pd.concat([pd.read_parquet(self.variant_path(k, v, vk)) for k in shards], ignore_index=True)
-            sol = sol.merge(lag, on=["sample", "branch"], how="left", validate="one_to_one")
-        return pd.concat(s, ignore_index=True), sol
 
 
 # ------------------------------------------------------------------------------------------------
@@ -389,6 +370,7 @@ class LabelledDataset:
             out[f"branch{b}_ok"] = int((st == "ok").sum())
             out[f"branch{b}_failed"] = int((st == "failed").sum())
             out[f"branch{b}_merged"] = int(st.str.startswith("merged").sum())
+            out[f"branch{b}_landed"] = int(st.str.startswith("landed_on_branch").sum())
         out["samples_without_solution"] = int((self.samples.n_ok == 0).sum())
         out["samples_without_global"] = int((self.samples.global_branch < 0).sum())
         out["samples_with_all_branches"] = int((self.samples.n_ok == self.n_branches).sum())
@@ -410,6 +392,23 @@ class LabelledDataset:
     def loads(self) -> tuple[np.ndarray, np.ndarray]:
         return np.stack(self.samples.pd.to_numpy()), np.stack(self.samples.qd.to_numpy())
 
+    def require_global(self) -> None:
+        """:class:`DatasetError` when no sample has a global label (every sample failed), with the
+        outcome counts of the nominal global branch: IPOPT's status where it failed, the guard's
+        status where a retry landed on another branch."""
+        smp = self.samples
+        if len(smp) and bool((smp.global_branch >= 0).any()):
+            return
+        g = self.solutions[self.solutions.branch == 0] if len(self.solutions) else self.solutions
+        outcome = [ipopt if st == "failed" else st for st, ipopt in zip(g.get("status", []), g.get("ipopt_status", []))]
+        counts = ", ".join(f"{k}: {n}" for k, n in Counter(outcome).most_common()) or "none"
+        content = self.meta.get("content", {})
+        var = content.get("sampler", {}).get("variation")
+        raise DatasetError(
+            f"{content.get('case', '?')}: all {len(smp)} samples failed: none has a solution of the nominal global "
+            f"branch (branch 0 outcomes: {counts}), so no training or test set can be formed"
+            f"{f'; the load variation data.variation={var} may be too wide for this network' if var else ''}"
+            f" (dataset {self.path or '?'})")
 
 
 def default_cache_dir() -> Path:
@@ -429,141 +428,166 @@ def nominal_branches(spec: DatasetSpec, progress: bool = False) -> tuple[list[Br
     return branches, info
 
 
+def _write_branches(store: DatasetStore, branches: list[Branch], info: dict) -> None:
+    arrays = {}
+    for b in branches:
+        arrays[f"x{b.index}"], arrays[f"lam_x{b.index}"], arrays[f"lam_g{b.index}"] = b.x, b.lam_x, b.lam_g
+    store.write_npz("branches.npz", arrays)
+    store.write_json("branches.json", info)
+
+
+def _read_branches(store: DatasetStore) -> tuple[list[Branch], dict]:
+    info = store.read_json("branches.json")
+    arr = store.read_npz("branches.npz")
+    return [Branch(index=o["index"], objective=o["objective"], found_by=o["found_by"], x=arr[f"x{o['index']}"],
+                   lam_x=arr[f"lam_x{o['index']}"], lam_g=arr[f"lam_g{o['index']}"]) for o in info["branches"]], info
+
+
+def repair_command(spec: DatasetSpec, cache_dir: Path) -> str:
+    """The ``build_data`` command that (re)builds this dataset in ``cache_dir``."""
+    from .cases import valid_names
+    default = DatasetSpec(spec.net)
+    parts = [f"case={spec.net.name if spec.net.name in valid_names() else spec.net.source}",
+             f"data.n_samples={spec.n_samples}", f"data.variation={spec.variation}"]
+    if spec.seed != default.seed:
+        parts.append(f"data.seed={spec.seed}")
+    if spec.shard_size != default.shard_size:
+        parts.append(f"data.shard_size={spec.shard_size}")
+    if not spec.certificate:
+        parts.append("data.certificate=false")
+    if tuple(spec.lagrangian_variants) != default.lagrangian_variants:
+        parts.append(f"data.lagrangian_variants=[{','.join(spec.lagrangian_variants)}]")
+    for k, v in spec.discovery.items():
+        if default.discovery.get(k) != v:
+            parts.append(f"data.discovery.{k}={json.dumps(v).replace(' ', '')}")
+    return "python -m acopfbench.build_data " + " ".join(parts) + f" data.cache_dir={cache_dir}"
+
+
 def build_dataset(spec: DatasetSpec, cache_dir: str | Path | None = None, n_jobs: int = -1,
                   backend: str = "loky", scheduler_address: str | None = None,
-                  progress: bool | None = None) -> LabelledDataset:
-    """Build (or read from cache, resuming missing shards) the labelled dataset of ``spec``."""
-    from joblib import Parallel, delayed, parallel_config
+                  progress: bool | None = None, need_local: bool = False) -> LabelledDataset:
+    """Build (or read from the cache, resuming missing shards) the labelled dataset of ``spec``.
 
+    Every cached file is verified (manifest SHA-256, Parquet page checksums) before it is used; a
+    file that fails is reported (a warning naming it) and rebuilt, or, when the dataset folder is
+    not writable, :class:`CacheIntegrityError` names it and the command that repairs it.  The
+    build holds the folder's lock (a second build of the same dataset waits for it).
+    ``need_local``: the caller needs strictly local labels (``local_frac > 0``); a network with a
+    single optimum at nominal load then raises :class:`DatasetError` before any labelling.  A
+    dataset in which no sample has a global label raises :class:`DatasetError` with the counts."""
     t0 = time.perf_counter()
     progress = sys.stderr.isatty() if progress is None else progress
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     root = cache_dir / f"{spec.net.name}-{spec.key()}"
-    root.mkdir(parents=True, exist_ok=True)
+    repair = repair_command(spec, cache_dir)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CacheIntegrityError(f"{root}: the dataset folder is absent and cannot be created ({exc.strerror}); "
+                                  f"build it where the cache is writable: `{repair}`") from None
     store = DatasetStore(root)
-    content = spec.content()
-    if not (root / "meta.json").exists():
-        store.write_json("meta.json", {"content": content, "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
-    for tmp in root.glob("*.tmp-*"):
-        tmp.unlink(missing_ok=True)  # leftovers of a killed build
+    writable = store.writable()
+    with store.locked(exclusive=writable):
+        if writable:
+            store.remove_stale_tmp()
+        ds = _build_locked(spec, store, writable, repair, n_jobs, backend, scheduler_address, progress, need_local)
+    ds.build_time_s = time.perf_counter() - t0
+    ds.require_global()
+    return ds
 
-    branches = store.read_branches()
-    if branches is None:
-        branches, info = nominal_branches(spec, progress=progress)
-        if not branches:
-            raise RuntimeError(f"{spec.net.name}: no ACOPF solution found at nominal load; cannot label a dataset")
-        store.write_branches(branches, info)
 
+def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair: str, n_jobs: int, backend: str,
+                  scheduler_address: str | None, progress: bool, need_local: bool) -> LabelledDataset:
+    root = store.root
     n_shards = -(-spec.n_samples // spec.shard_size)
     vkeys = {v: spec.variant_key(v) for v in spec.lagrangian_variants}
+    failed: list[tuple[Path, str]] = []  # present but failing verification
+
+    def verified(path: Path) -> bool:
+        why = store.problem(path)
+        if why not in (None, "missing"):
+            failed.append((path, why))
+        return why is None
+
+    meta_ok = verified(root / "meta.json")
+    branches_ok = all([verified(root / "branches.npz"), verified(root / "branches.json")])
     todo = [k for k in range(n_shards)
-            if not store.has_shard(k) or not all(store.has_variant(k, v, vk) for v, vk in vkeys.items())]
+            if not all([verified(p) for p in store.shard_paths(k)]
+                       + [verified(store.variant_path(k, v, vk)) for v, vk in vkeys.items()])]
+    if not writable and (failed or not meta_ok or not branches_ok or todo):
+        missing = [p for p in [root / "meta.json", root / "branches.npz", root / "branches.json"]
+                   + [p for k in todo for p in store.shard_paths(k)]
+                   + [store.variant_path(k, v, vk) for k in todo for v, vk in vkeys.items()]
+                   if not p.exists()]
+        bad = [f"{p}: {why}" for p, why in failed] + [f"{p}: missing" for p in missing]
+        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+        raise CacheIntegrityError(
+            f"{'; '.join(bad[:3])}{more}. The dataset folder {root} is not writable, so the file(s) cannot be "
+            f"rebuilt here; repair with `{repair}` run by a user who can write there (it rebuilds only the files "
+            f"that fail verification)")
+    for path, why in failed:
+        log.warning("%s fails verification (%s): not used, rebuilding it", path, why)
+
+    if not meta_ok:
+        store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
+    if branches_ok:
+        branches, info = _read_branches(store)
+    else:
+        branches, info = nominal_branches(spec, progress=progress)
+        if not branches:
+            raise DatasetError(f"{spec.net.name}: discovery found no ACOPF solution at nominal load in "
+                               f"{info.get('starts')} starts; cannot label a dataset")
+        _write_branches(store, branches, info)
+    if need_local and len(branches) < 2:
+        raise DatasetError(
+            f"{spec.net.name}: the network has a single optimum at nominal load ({branches[0].objective:.2f} $/h; "
+            f"discovery tried {info.get('starts')} starts, {info.get('converged')} converged), so local_frac > 0 "
+            f"cannot be served: run with local_frac=0, or search more starts (data.discovery.*)")
+
     if todo:
-        os.environ["OMP_NUM_THREADS"] = "1"
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load")
-        cfg = {"backend": backend, "n_jobs": n_jobs}
-        client = None
-        if backend == "dask":
-            from dask.distributed import Client
-            client = Client(scheduler_address) if scheduler_address else Client(processes=True)
-            cfg = {"backend": "dask", "n_jobs": n_jobs}
-        try:
-            with parallel_config(**cfg):
-                jobs = (delayed(_process_shard)(spec, branches, k, str(root)) for k in todo)
-                for _, n, _ in Parallel(return_as="generator_unordered")(jobs):
-                    if bar is not None:
-                        bar.update(n)
-        finally:
-            if bar is not None:
-                bar.close()
-            if client is not None:
-                client.close()
-    samples, sols = store.read(range(n_shards), vkeys)
-    keep = samples["sample"] < spec.n_samples
-    samples = samples[keep].reset_index(drop=True)
+        _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress)
+    try:
+        samples, sols = store.read(range(n_shards), vkeys)
+        meta = store.read_meta()
+    except CacheIntegrityError as exc:  # changed under the lock: only by a process that ignores it
+        raise CacheIntegrityError(f"{exc}; repair with `{repair}`") from None
+    samples = samples[samples["sample"] < spec.n_samples].reset_index(drop=True)
     sols = sols[sols["sample"] < spec.n_samples].reset_index(drop=True)
-    meta = store.read_meta()
     meta["key"] = spec.key()
     meta["n_samples"] = spec.n_samples
     meta["variants"] = {v: spec.variant_content(v) | {"key": vk} for v, vk in vkeys.items()}
-    return LabelledDataset(samples=samples, solutions=sols, meta=meta, branches=branches, path=str(root),
-                           build_time_s=time.perf_counter() - t0)
+    return LabelledDataset(samples=samples, solutions=sols, meta=meta, branches=branches, path=str(root))
 
 
-# ------------------------------------------------------------------------------------------------
-# training sets
-# ------------------------------------------------------------------------------------------------
+def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress) -> None:
+    from joblib import Parallel, delayed, parallel_config
 
-@dataclass
-class TrainingSet:
-    """Training and test split of a labelled dataset with a given share of strictly local labels.
+    os.environ["OMP_NUM_THREADS"] = "1"
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load")
+    cfg = {"backend": backend, "n_jobs": n_jobs}
+    client = None
+    if backend == "dask":
+        from dask.distributed import Client
+        client = Client(scheduler_address) if scheduler_address else Client(processes=True)
+        cfg = {"backend": "dask", "n_jobs": n_jobs}
+    try:
+        with parallel_config(**cfg):
+            jobs = (delayed(_process_shard)(spec, branches, k, str(root)) for k in todo)
+            for _, n, _ in Parallel(return_as="generator_unordered")(jobs):
+                if bar is not None:
+                    bar.update(n)
+    finally:
+        if bar is not None:
+            bar.close()
+        if client is not None:
+            client.close()
 
-    ``train`` / ``test`` hold one row per sample with the chosen label's solution columns and
-    ``label`` ("global" or "local") and ``label_branch``; the test split is labelled with the
-    global solution and carries ``f_global``.
-    """
 
-    train: pd.DataFrame
-    test: pd.DataFrame
-    local_frac: float
-    n_local: int
-    info: dict
+from .trainset import TrainingSet, check_split, training_set  # noqa: E402  (re-exported)
 
-
-def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_frac: float = 0.1,
-                 local_choice: str = "worst") -> TrainingSet:
-    """Exactly ``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
-    with ``seed`` among the samples that have one), the rest the global one; the test split
-    (``test_frac``) always carries the global label.  ``local_choice``: "worst" (the highest-cost
-    local solution, as the paper does for the 118-bus network) or "random"."""
-    if not 0.0 <= local_frac <= 1.0:
-        raise ValueError(f"local_frac must be in [0, 1], got {local_frac}")
-    if local_choice not in ("worst", "random"):
-        raise ValueError(f"local_choice must be 'worst' or 'random', got {local_choice!r}")
-    rng = np.random.default_rng(seed)
-    smp = ds.samples[ds.samples.global_branch >= 0].reset_index(drop=True)
-    dropped = int(len(ds.samples) - len(smp))
-    perm = rng.permutation(len(smp))
-    n_test = int(round(test_frac * len(smp)))
-    test_ids = smp["sample"].to_numpy()[perm[:n_test]]
-    train_ids = smp["sample"].to_numpy()[perm[n_test:]]
-    sol = ds.solutions
-    ok = sol[sol.status == "ok"]
-    glob = ok[ok.label == "global"].set_index("sample")
-    loc = ok[ok.label == "local"]
-    if local_choice == "worst":
-        loc = loc.sort_values(["sample", "objective"]).groupby("sample").tail(1).set_index("sample")
-    else:
-        loc = loc.groupby("sample").sample(n=1, random_state=seed).set_index("sample")
-    has_local = np.isin(train_ids, loc.index.to_numpy())
-    n_train = len(train_ids)
-    n_local = int(round(local_frac * n_train))
-    candidates = train_ids[has_local]
-    if n_local > len(candidates):
-        raise ValueError(
-            f"{ds.meta.get('content', {}).get('case', '?')}: local_frac={local_frac} needs {n_local} training samples "
-            f"with a strictly local solution, but only {len(candidates)} of {n_train} have one "
-            f"(see the dataset summary for failed or vanished branches)")
-    local_ids = set(rng.choice(candidates, size=n_local, replace=False).tolist()) if n_local else set()
-    rows = []
-    for sid in train_ids:
-        src = loc.loc[sid] if sid in local_ids else glob.loc[sid]
-        r = src.to_dict()
-        r["sample"] = int(sid)
-        r["label_branch"] = int(src["branch"])
-        rows.append(r)
-    train = pd.DataFrame(rows)
-    test = glob.loc[test_ids].reset_index()
-    test["label_branch"] = test["branch"]
-    s_idx = ds.samples.set_index("sample")
-    for df in (train, test):
-        df["pd"] = [s_idx.at[s, "pd"] for s in df["sample"]]
-        df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
-        df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
-    info = {"n_train": n_train, "n_test": int(n_test), "n_local": n_local, "local_frac": local_frac,
-            "samples_without_global": dropped, "train_with_local_available": int(has_local.sum()),
-            "local_choice": local_choice, "seed": seed}
-    return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info)
+__all__ = ["Branch", "CERTIFIED_GAP", "DEFAULT_VARIATION", "DatasetSpec", "DatasetStore", "LabelledDataset",
+           "TrainingSet", "build_dataset", "check_split", "label_samples", "lagrangian_targets", "landed_on",
+           "nominal_branches", "repair_command", "sample_loads", "training_set"]
