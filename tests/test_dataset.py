@@ -6,23 +6,33 @@ training-set builder's exact share of local labels."""
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import hashlib
 import json
+import logging
+import os
 import shutil
+import subprocess
+import sys
+import threading
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 import acopfbench.dataset as dataset
 import acopfbench.relaxation as relaxation
+from acopfbench.acopf import warm_start
 from acopfbench.cases import load_case
-from acopfbench.dataset import (Branch, DatasetSpec, LabelledDataset, build_dataset, label_samples, lagrangian_targets,
-                                sample_loads,
-                                training_set)
+from acopfbench.dataset import (Branch, DatasetSpec, DatasetStore, LabelledDataset, build_dataset, check_split,
+                                label_samples, lagrangian_targets, sample_loads, training_set)
+from acopfbench.errors import CacheIntegrityError, ConfigError, DatasetError
+from acopfbench.store import MANIFEST
 
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
 N, SHARD = 20, 10
@@ -462,3 +472,484 @@ def test_training_set_too_few_local_solutions(built):
     sol = ds.solutions[~((ds.solutions.branch == 1) & (ds.solutions["sample"] < 5))].reset_index(drop=True)
     with pytest.raises(ValueError, match="strictly local solution"):
         training_set(LabelledDataset(samples=ds.samples, solutions=sol, meta=ds.meta, branches=ds.branches), 1.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# cache integrity: manifest SHA-256 and Parquet page checksums, verified before any use
+# ------------------------------------------------------------------------------------------------
+
+def _flip(path):
+    """Flip bytes spread over the middle half of the file (data pages, not only the footer)."""
+    b = bytearray(path.read_bytes())
+    for pos in range(len(b) // 4, 3 * len(b) // 4, max(1, len(b) // 7)):
+        b[pos] ^= 0x5A
+    path.write_bytes(bytes(b))
+
+
+def _rewrite_scaled(path, column="f_global", factor=0.97):
+    """Rewrite as *valid* Parquet with one column scaled, the schema metadata kept."""
+    t = pq.read_table(path)
+    df = t.to_pandas()
+    df[column] = df[column] * factor
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False).replace_schema_metadata(t.schema.metadata), path)
+    assert pq.read_schema(path).metadata[b"acopfbench"] == t.schema.metadata[b"acopfbench"]
+
+
+def _truncate(path):
+    b = path.read_bytes()
+    path.write_bytes(b[: len(b) // 2])
+
+
+CORRUPTIONS = {"flipped": _flip, "rewritten": _rewrite_scaled, "truncated": _truncate}
+
+
+def _drop_from_manifest(root, name):
+    """Remove one file's entry from manifest.json, keeping the manifest itself consistent."""
+    doc = json.loads((root / MANIFEST).read_text())
+    del doc["files"][name]
+    doc["digest"] = hashlib.sha256(json.dumps(doc["files"], sort_keys=True).encode()).hexdigest()
+    (root / MANIFEST).write_text(json.dumps(doc))
+
+
+def _warned(caplog, path) -> bool:
+    return any(r.levelno == logging.WARNING and str(path) in r.getMessage() for r in caplog.records)
+
+
+def test_manifest_holds_every_file(built):
+    """Every file of the dataset folder is listed with its size and SHA-256; the Parquet files
+    carry page checksums (a flipped byte inside a data page fails pyarrow's CRC check)."""
+    doc = json.loads((built.root / MANIFEST).read_text())
+    names = {p.name for p in built.root.iterdir() if not p.name.startswith(".") and p.name != MANIFEST}
+    assert names == set(doc["files"])
+    assert {"meta.json", "branches.npz", "branches.json"} <= names
+    for name, entry in doc["files"].items():
+        data = (built.root / name).read_bytes()
+        assert entry == {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}, name
+    data = (built.root / "shard-00000.solutions.parquet").read_bytes()
+    crc_errors = 0
+    for pos in range(len(data) // 4, 3 * len(data) // 4, len(data) // 20):
+        bad = bytearray(data)
+        bad[pos] ^= 0x5A
+        try:
+            pq.read_table(pa.BufferReader(bytes(bad)), page_checksum_verification=True)
+        except OSError as exc:
+            crc_errors += "CRC checksum verification failed" in str(exc)
+    assert crc_errors >= 5
+
+
+@pytest.mark.parametrize("corruption", sorted(CORRUPTIONS))
+@pytest.mark.parametrize("kind", ["samples", "solutions"])
+def test_corrupted_shard_is_reported_and_rebuilt(built, cache_copy, shard_calls, caplog, corruption, kind):
+    """Flipped bytes, a valid Parquet rewrite with f_global * 0.97 (metadata kept) and a truncated
+    file are all detected: the build warns naming the file, relabels that shard only, and the
+    dataset equals the clean one (labelling is deterministic)."""
+    cache, root = cache_copy
+    path = root / f"shard-00001.{kind}.parquet"
+    if corruption == "rewritten":
+        _rewrite_scaled(path, column="f_global" if kind == "samples" else "objective")
+    else:
+        CORRUPTIONS[corruption](path)
+    with caplog.at_level(logging.WARNING):
+        ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    assert _warned(caplog, path)
+    assert shard_calls == [1]
+    _assert_same_content(ds, built.ds)
+    np.testing.assert_array_equal(ds.samples.f_global.to_numpy(), built.ds.samples.f_global.to_numpy())
+    assert DatasetStore(root).problem(path) is None  # the rebuilt file verifies
+
+
+def test_corrupted_target_file_recomputes_only_targets(built, cache_copy, caplog, monkeypatch):
+    cache, root = cache_copy
+    monkeypatch.setattr(dataset, "label_samples", lambda *a, **k: pytest.fail("labels recomputed"))
+    path = root / f"shard-00000.lag-faithful-{built.spec.variant_key('faithful')}.parquet"
+    _rewrite_scaled(path, column="lag_faithful_iterations", factor=2)
+    with caplog.at_level(logging.WARNING):
+        ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    assert _warned(caplog, path)
+    _assert_same_content(ds, built.ds)
+    assert ds.solutions.lag_faithful_iterations.tolist() == built.ds.solutions.lag_faithful_iterations.tolist()
+
+
+@pytest.mark.parametrize("name", ["branches.npz", "branches.json", "meta.json"])
+def test_corrupted_branches_or_meta_rebuilt(built, cache_copy, caplog, name):
+    cache, root = cache_copy
+    _flip(root / name)
+    with caplog.at_level(logging.WARNING):
+        ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    assert _warned(caplog, root / name)
+    assert [b.objective for b in ds.branches] == [b.objective for b in built.ds.branches]
+    for a, b in zip(ds.branches, built.ds.branches):
+        np.testing.assert_array_equal(a.x, b.x)
+    _assert_same_content(ds, built.ds)
+    assert ds.meta["content"] == json.loads(json.dumps(built.spec.content(), default=str))
+
+
+def test_file_missing_from_manifest_is_not_used(built, cache_copy, shard_calls, caplog):
+    cache, root = cache_copy
+    _drop_from_manifest(root, "shard-00000.solutions.parquet")
+    with caplog.at_level(logging.WARNING):
+        ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    assert _warned(caplog, root / "shard-00000.solutions.parquet")
+    assert "not listed in manifest.json" in caplog.text
+    assert shard_calls == [0]
+    _assert_same_content(ds, built.ds)
+
+
+def test_damaged_manifest_rebuilds_everything(built, cache_copy, shard_calls, caplog):
+    cache, root = cache_copy
+    doc = json.loads((root / MANIFEST).read_text())
+    doc["files"]["shard-00000.samples.parquet"]["sha256"] = "0" * 64  # entries no longer match the digest
+    (root / MANIFEST).write_text(json.dumps(doc))
+    with caplog.at_level(logging.WARNING):
+        ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    assert _warned(caplog, root / MANIFEST)
+    assert sorted(shard_calls) == [0, 1]
+    _assert_same_content(ds, built.ds)
+
+
+@pytest.fixture
+def read_only(monkeypatch):
+    """The dataset folder reads as not writable (the tests run as root, for whom permissions do not
+    bind; the probe is what build_dataset asks)."""
+    monkeypatch.setattr(DatasetStore, "writable", lambda self: False)
+
+
+@pytest.mark.parametrize("corruption", sorted(CORRUPTIONS))
+def test_read_only_cache_refuses_corrupted_file(built, cache_copy, read_only, monkeypatch, corruption):
+    cache, root = cache_copy
+    _no_work(monkeypatch)
+    path = root / "shard-00000.samples.parquet"
+    CORRUPTIONS[corruption](path)
+    before = {p.name: p.stat().st_mtime_ns for p in root.iterdir()}
+    with pytest.raises(CacheIntegrityError) as exc:
+        build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    msg = str(exc.value)
+    assert str(path) in msg and "not writable" in msg
+    assert f"python -m acopfbench.build_data case=case22loop data.n_samples={N}" in msg
+    assert f"data.shard_size={SHARD}" in msg and f"data.cache_dir={cache}" in msg
+    assert {p.name: p.stat().st_mtime_ns for p in root.iterdir()} == before  # nothing written
+
+
+def test_read_only_cache_missing_shard(built, cache_copy, read_only, monkeypatch):
+    cache, root = cache_copy
+    _no_work(monkeypatch)
+    with pytest.raises(CacheIntegrityError, match="shard-00002.samples.parquet: missing"):
+        build_dataset(dataclasses.replace(built.spec, n_samples=30), cache_dir=cache, n_jobs=1, progress=False)
+
+
+def test_read_only_clean_cache_is_read(built, cache_copy, read_only, monkeypatch):
+    cache, root = cache_copy
+    _no_work(monkeypatch)
+    ds = build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    _assert_same_content(ds, built.ds)
+
+
+def test_verified_read_refuses_altered_bytes(built, cache_copy):
+    """The store never parses bytes it has not verified."""
+    _, root = cache_copy
+    store = DatasetStore(root)
+    path = root / "shard-00000.samples.parquet"
+    assert store.read_frame(path).f_global.tolist() == built.ds.samples.f_global.iloc[:SHARD].tolist()
+    _rewrite_scaled(path)
+    with pytest.raises(CacheIntegrityError, match="shard-00000.samples.parquet"):
+        store.read_frame(path)
+    with pytest.raises(CacheIntegrityError, match="missing"):
+        store.read_frame(root / "shard-00099.samples.parquet")
+
+
+def _compose(tmp, *overrides):
+    from hydra import compose, initialize_config_dir
+
+    from acopfbench.config import register
+    register()
+    conf = Path(__file__).resolve().parent.parent / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        return compose("config", overrides=["tracking.enabled=false", f"data.cache_dir={tmp / 'datasets'}",
+                                             "parallel.n_jobs=1", "progress=false", *overrides])
+
+
+def test_run_metrics_unchanged_by_corrupted_cache(tmp_path, caplog):
+    """End to end (experiment.run, method=flat, 22-bus, 40 samples): a cache whose samples shards
+    were rewritten with f_global * 0.97 is rebuilt and the run's metrics equal the clean run's; a
+    read-only copy of the corrupted cache stops the run naming the file."""
+    from acopfbench.experiment import run
+    cfg = _compose(tmp_path, "method=flat", "case=22", "data.n_samples=40", "data.shard_size=20")
+    clean = run(cfg, tmp_path / "clean", progress=False)
+    assert clean["cost_ratio_mean"] == pytest.approx(1.0, abs=1e-6) and clean["global_rate"] == 1.0
+    (root,) = (tmp_path / "datasets").iterdir()
+    pristine = tmp_path / "pristine"
+    shutil.copytree(root, pristine)
+    for k in (0, 1):
+        _rewrite_scaled(root / f"shard-{k:05d}.samples.parquet")
+    with caplog.at_level(logging.WARNING):
+        again = run(cfg, tmp_path / "corrupted", progress=False)
+    assert _warned(caplog, root / "shard-00000.samples.parquet")
+    timing = ("time", "speedup", "saving")
+    same = {k: v for k, v in clean.items() if not any(t in k for t in timing)}
+    assert {k: again[k] for k in same} == same
+    shutil.rmtree(root)
+    shutil.copytree(pristine, root)
+    _rewrite_scaled(root / "shard-00001.samples.parquet")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(DatasetStore, "writable", lambda self: False)
+        with pytest.raises(CacheIntegrityError, match="shard-00001.samples.parquet"):
+            run(cfg, tmp_path / "read-only", progress=False)
+
+
+# ------------------------------------------------------------------------------------------------
+# concurrent builds of one dataset
+# ------------------------------------------------------------------------------------------------
+
+def test_build_waits_for_lock_and_keeps_others_tmp_files(built, cache_copy):
+    """While another process holds the folder's lock, a build waits and leaves that process's
+    temporary file alone; once the lock is free the stale file is removed and the dataset read."""
+    cache, root = cache_copy
+    theirs = root / "shard-00000.samples.parquet.tmp-999999-abcd"
+    theirs.write_bytes(b"being written by the lock holder")
+    fd = os.open(root / ".lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    out = {}
+    th = threading.Thread(target=lambda: out.update(ds=build_dataset(built.spec, cache_dir=cache, n_jobs=1,
+                                                                     progress=False)))
+    th.start()
+    try:
+        th.join(1.5)
+        assert th.is_alive() and theirs.exists()
+    finally:
+        os.close(fd)
+    th.join(60)
+    assert not th.is_alive() and not theirs.exists()
+    _assert_same_content(out["ds"], built.ds)
+
+
+def _frames_without_timings(root):
+    out = {}
+    for p in sorted(root.glob("shard-*.parquet")):
+        df = pq.read_table(p).to_pandas()
+        df = df[[c for c in df.columns if not c.endswith("time_s")]]
+        out[p.name] = df.map(lambda v: tuple(np.asarray(v).tolist()) if isinstance(v, np.ndarray) else v)
+    return out
+
+
+def _build_cli(cache, n, log, *extra):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent), OMP_NUM_THREADS="1")
+    return subprocess.Popen([sys.executable, "-m", "acopfbench.build_data", "case=22", f"data.n_samples={n}",
+                             f"data.cache_dir={cache}", *extra], env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+@pytest.mark.parametrize("n,extra,hold", [
+    (20, ("data.shard_size=10", "parallel.n_jobs=1"), True),
+    pytest.param(400, (), False, marks=pytest.mark.slow),
+])
+def test_two_concurrent_build_processes(tmp_path, n, extra, hold):
+    """Two build_data processes started together on one empty cache both exit 0, and the files
+    equal a single build's (timing columns aside).  With ``hold`` the test holds the dataset
+    folder's lock until both processes wait for it, so that they surely contend."""
+    from acopfbench.experiment import dataset_spec, get_dataset
+    cfg = _compose(tmp_path / "single", "case=22", f"data.n_samples={n}", *extra)
+    spec = dataset_spec(cfg, load_case("22"))
+    shared = tmp_path / "shared" / f"{spec.net.name}-{spec.key()}"
+    fd = None
+    if hold:
+        shared.mkdir(parents=True)
+        fd = os.open(shared / ".lock", os.O_RDWR | os.O_CREAT)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    logs = [tmp_path / f"build{i}.log" for i in range(2)]
+    try:
+        procs = [_build_cli(tmp_path / "shared", n, open(log, "w"), *extra) for log in logs]
+        if hold:
+            t_end = time.monotonic() + 300
+            while sum("waiting for its lock" in log.read_text() for log in logs) < 2:
+                assert time.monotonic() < t_end and all(p.poll() is None for p in procs), \
+                    [log.read_text() for log in logs]
+                time.sleep(0.2)
+    finally:
+        if fd is not None:
+            os.close(fd)
+    rcs = [p.wait(timeout=600) for p in procs]
+    assert rcs == [0, 0], [log.read_text() for log in logs]
+    get_dataset(cfg, load_case("22"), progress=False)  # the same dataset built alone
+    alone = tmp_path / "single" / "datasets" / shared.name
+    a, b = _frames_without_timings(shared), _frames_without_timings(alone)
+    assert list(a) == list(b) and len(a) == 3 * -(-n // spec.shard_size)
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)
+    assert not list(shared.glob("*.tmp-*"))
+    assert DatasetStore(shared).manifest_problem() is None
+    assert all(DatasetStore(shared).problem(p) is None for p in shared.iterdir()
+               if not p.name.startswith(".") and p.name != MANIFEST)
+
+
+# ------------------------------------------------------------------------------------------------
+# the label guard: a retry must reach its own branch's KKT point
+# ------------------------------------------------------------------------------------------------
+
+def _retry_from(monkeypatch, spec, branch: Branch):
+    """The flat-start retry of the nominal global branch lands where a warm start from ``branch``
+    leads (the 22-bus loop-flow point for branch 1)."""
+    nlp = dataset._context(spec)["acopf"]
+    orig = nlp.solve
+
+    def solve(pd_=None, qd_=None, start="flat", options=None, seed=None):
+        if isinstance(start, str) and start == "flat":
+            start = warm_start(None, spec.warm_options, kind="continuation", x=branch.x, lam_x=branch.lam_x,
+                               lam_g=branch.lam_g)
+        return orig(pd_, qd_, start=start, options=options, seed=seed)
+
+    monkeypatch.setattr(nlp, "solve", solve)
+
+
+@pytest.mark.parametrize("branch1_fails", [False, True])
+def test_retry_landing_on_local_point_is_not_labelled_global(built, monkeypatch, branch1_fails):
+    """Branch 0's continuation fails and its flat-start retry lands on the loop-flow (local) point:
+    branch 0 is recorded as landed_on_branch_1, nothing of the sample is labelled global (so no
+    local cost is ever called global), and the summary counts it.  With branch 1 lost as well only
+    the nominal objectives can tell, and they do."""
+    _failing_track(monkeypatch, {0, 1} if branch1_fails else {0})
+    _retry_from(monkeypatch, built.spec, built.ds.branches[1])
+    idx = [0, 1, 2]
+    smp, sol = _with_targets(built.spec, built.ds.branches, idx)
+    b0 = sol[sol.branch == 0]
+    assert (b0.status == "landed_on_branch_1").all() and b0.success.all() and (b0.attempt == "flat").all()
+    np.testing.assert_allclose(b0.objective.to_numpy(), CASE22_LOOPFLOW, rtol=0.01)  # it did land there
+    assert (sol.label != "global").all() and (smp.global_branch == -1).all() and smp.f_global.isna().all()
+    assert (b0.lag_faithful_status == "not_solved").all()
+    s = _labelled(built, smp, sol).summary()
+    assert s["branch0_landed"] == 3 and s["branch0_ok"] == 0 and s["branch0_failed"] == 0
+    assert s["samples_without_global"] == 3
+    assert s["branch1_failed"] == (3 if branch1_fails else 0)
+
+
+def test_retry_on_a_twin_point_is_judged_by_voltages(built, monkeypatch):
+    """Two branches of equal nominal cost (the ring's loop flow circulating either way, the
+    discovery's variant): a fallback of one that reaches the other's point has the right objective,
+    so the voltages decide (the same point as the other branch's own continuation)."""
+    res = dataset.discover(built.spec.net)
+    a, twin = res.optima[1].result, res.optima[1].variants[0]
+    assert np.max(np.abs(np.angle(np.exp(1j * (a.va - twin.va))))) > 1.0  # a different point
+    b0, b1 = built.ds.branches
+    b2 = Branch(index=2, objective=b1.objective, found_by="variant", x=twin.x, lam_x=twin.lam_x, lam_g=twin.lam_g)
+    orig = dataset._track
+
+    def track(nlp, branch, pd_, qd_, spec):
+        if branch.index == 1:  # its continuation "fails over" to the twin's point
+            return orig(nlp, b2, pd_, qd_, spec)[0], "primal"
+        return orig(nlp, branch, pd_, qd_, spec)
+
+    monkeypatch.setattr(dataset, "_track", track)
+    smp, sol = label_samples(built.spec, [b0, b1, b2], [0, 1])
+    st = sol.pivot(index="sample", columns="branch", values="status")
+    assert (st[0] == "ok").all() and (st[1] == "landed_on_branch_2").all() and (st[2] == "ok").all()
+    assert (smp.global_branch == 0).all()
+    lab = sol.pivot(index="sample", columns="branch", values="label")
+    assert (lab[0] == "global").all() and (lab[1] == "none").all() and (lab[2] == "local").all()
+
+
+def test_retry_reaching_its_own_point_is_accepted(built, monkeypatch):
+    """The guard accepts a retry that reaches its own branch (the flat start finds the global)."""
+    _failing_track(monkeypatch, {0})
+    smp, sol = label_samples(built.spec, built.ds.branches, [0, 1])
+    assert (sol[sol.branch == 0].status == "ok").all() and (smp.global_branch == 0).all()
+
+
+# ------------------------------------------------------------------------------------------------
+# degenerate sizes, every sample infeasible, a single optimum
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("key,value", [("n_samples", 0), ("n_samples", -3), ("n_samples", 2.5),
+                                       ("shard_size", 0), ("shard_size", -1)])
+def test_spec_rejects_degenerate_sizes(net22, monkeypatch, key, value):
+    _no_work(monkeypatch)
+    with pytest.raises(ConfigError, match=rf"data\.{key}={value}: must be an integer >= 1"):
+        _spec(net22, **{key: value})
+
+
+@pytest.mark.parametrize("override,key", [("data.n_samples=0", "data.n_samples"),
+                                          ("data.shard_size=0", "data.shard_size")])
+def test_run_config_with_degenerate_size_fails_before_any_solve(tmp_path, monkeypatch, override, key):
+    from acopfbench.experiment import dataset_spec
+    _no_work(monkeypatch)
+    cfg = _compose(tmp_path, "case=22", override)
+    with pytest.raises(ConfigError, match=key):
+        dataset_spec(cfg, load_case("22"))
+
+
+def test_spec_rejects_variation_out_of_range(net22):
+    with pytest.raises(ConfigError, match=r"data\.variation=1\.0"):
+        _spec(net22, variation=1.0)
+
+
+def test_training_set_refuses_empty_test_split(built, monkeypatch):
+    """5 samples at test_frac 0.1: round(0.5) = 0 test samples; the error names the sizes and the
+    smallest n_samples that works (6)."""
+    _no_work(monkeypatch)
+    small = build_dataset(dataclasses.replace(built.spec, n_samples=5), cache_dir=built.cache, n_jobs=1,
+                          progress=False)
+    with pytest.raises(DatasetError) as exc:
+        training_set(small, 0.0)
+    msg = str(exc.value)
+    assert "5 samples" in msg and "data.test_frac=0.1" in msg and "0 test" in msg
+    assert "data.n_samples >= 6" in msg
+    ts = training_set(build_dataset(dataclasses.replace(built.spec, n_samples=6), cache_dir=built.cache,
+                                    n_jobs=1, progress=False), 0.0)
+    assert (len(ts.train), len(ts.test)) == (5, 1)
+
+
+def test_training_set_refuses_empty_training_split(built):
+    with pytest.raises(DatasetError, match="0 training"):
+        training_set(built.ds, 0.0, test_frac=0.99)
+    for bad in (0.0, 1.0):
+        with pytest.raises(ConfigError, match=r"data\.test_frac"):
+            training_set(built.ds, 0.0, test_frac=bad)
+
+
+def test_min_samples():
+    from acopfbench.trainset import min_samples
+    assert min_samples(0.1) == 6  # round(0.5) = 0 test samples at n = 5
+    for tf in (0.001, 0.01, 0.05, 0.1, 0.15, 0.2, 1 / 3, 0.5, 0.7, 0.9, 0.95):
+        brute = next(n for n in range(1, 10_000) if 1 <= round(tf * n) <= n - 1)
+        assert min_samples(tf) == brute, tf
+
+
+def test_check_split_counts_dropped_samples():
+    with pytest.raises(DatasetError, match=r"3 of the dataset's 8 samples have no global label.*>= 9"):
+        check_split(5, 0.1, "case22loop", dropped=3)
+
+
+def test_every_sample_infeasible(built, cache_copy, monkeypatch):
+    """No sample solvable: a DatasetError with the count and IPOPT's statuses, not a KeyError."""
+    cache, root = cache_copy
+    for p in root.glob("shard-*.parquet"):
+        p.unlink()
+    nlp = dataset._context(built.spec)["acopf"]
+    orig = nlp.solve
+    monkeypatch.setattr(nlp, "solve", lambda pd_=None, qd_=None, start="flat", options=None, seed=None:
+                        orig(pd_, qd_, start=start, options=dict(options or {}, max_iter=1), seed=seed))
+    with pytest.raises(DatasetError) as exc:
+        build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+    msg = str(exc.value)
+    assert f"all {N} samples failed" in msg and f"Maximum_Iterations_Exceeded: {N}" in msg
+    assert "data.variation=0.01" in msg
+
+
+def test_training_set_without_any_global_is_a_dataset_error(built, no_global):
+    smp, sol = no_global
+    with pytest.raises(DatasetError, match=r"all 3 samples failed.*Maximum_Iterations_Exceeded: 3"):
+        training_set(_labelled(built, smp, sol), 0.0)
+
+
+def test_need_local_with_single_optimum(tmp_path, monkeypatch):
+    """case39 has one optimum: asked for local labels, the build stops after discovery, before any
+    labelling, saying so with the number of starts tried."""
+    monkeypatch.setattr(dataset, "_process_shard", lambda *a, **k: pytest.fail("labelled"))
+    spec = DatasetSpec(load_case("39"), n_samples=10, shard_size=10, certificate=False, lagrangian_variants=(),
+                       discovery={"seed": 0, "n_gaussian": 2, "n_uniform": 2, "windings": [], "n_pairs": 0})
+    with pytest.raises(DatasetError, match=r"single optimum at nominal load .*discovery tried 5 starts.*"
+                                           r"local_frac > 0 cannot be served"):
+        build_dataset(spec, cache_dir=tmp_path, n_jobs=1, progress=False, need_local=True)
+
+
+def test_need_local_with_two_optima(built, monkeypatch):
+    _no_work(monkeypatch)
+    ds = build_dataset(built.spec, cache_dir=built.cache, n_jobs=1, progress=False, need_local=True)
+    assert ds.n_branches == 2
