@@ -12,10 +12,12 @@ Pipeline for one network (:func:`build_dataset`):
    primal-dual warm start from its nominal optimum (falling back to a primal start at its nominal
    voltages; ``attempt`` records which; the nominal global branch also tries the flat start); a
    branch that fails, or whose solution coincides with a cheaper branch's (same objective and
-   voltages, i.e. the branch vanished), is kept with that status.  When the nominal global branch
-   is found, the cheapest successful branch is labelled ``global`` and the others ``local``; when it
-   is not, no label of the sample is called global (``global_branch = -1``) and training sets skip
-   the sample (counted in the summary).  For every successful branch the partial-Lagrangian minimiser at that solution's own
+   voltages, i.e. the branch vanished), is kept with that status.  A retry (primal or flat start)
+   counts only when it reached its own branch's point, not another's (:func:`landed_on`; else
+   ``landed_on_branch_<j>``).  When the nominal global branch is found, the cheapest successful
+   branch is labelled ``global`` and the others ``local``; when it is not, no label of the sample
+   is called global (``global_branch = -1``) and training sets skip the sample (counted in the
+   summary).  For every successful branch the partial-Lagrangian minimiser at that solution's own
    multipliers is stored for each configured Lagrangian variant (the second network's target).
 4. **Certificate**: the SOC relaxation's lower bound per sample, ``gap = (f_global - f_lower) /
    f_global``; the global label is ``certified`` when ``gap <= 1e-4``.

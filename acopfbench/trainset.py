@@ -54,7 +54,8 @@ def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> 
     for a test_frac outside (0, 1), :class:`DatasetError` when either set would be empty (with the
     minimum ``data.n_samples``).  Callers may run it before building a dataset."""
     if not 0.0 < test_frac < 1.0:
-        raise ConfigError(f"data.test_frac={test_frac!r}: must be in (0, 1) (the share of samples held out for testing)")
+        raise ConfigError(f"data.test_frac={test_frac!r}: must be in (0, 1) "
+                          f"(the share of samples held out for testing)")
     n_train, n_test = _sizes(n, test_frac)
     if min(n_train, n_test) < 1:
         need = min_samples(test_frac)
