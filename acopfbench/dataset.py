@@ -522,6 +522,8 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
                    + [store.variant_path(k, v, vk) for k in todo for v, vk in vkeys.items()]
                    if not p.exists()]
         bad = [f"{p}: {why}" for p, why in failed] + [f"{p}: missing" for p in missing]
+        if store.manifest_problem():
+            bad.insert(0, f"{root / 'manifest.json'}: {store.manifest_problem()}")
         more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
         raise CacheIntegrityError(
             f"{'; '.join(bad[:3])}{more}. The dataset folder {root} is not writable, so the file(s) cannot be "

@@ -644,6 +644,14 @@ def test_read_only_clean_cache_is_read(built, cache_copy, read_only, monkeypatch
     _assert_same_content(ds, built.ds)
 
 
+def test_read_only_cache_with_damaged_manifest(built, cache_copy, read_only, monkeypatch):
+    cache, root = cache_copy
+    _no_work(monkeypatch)
+    (root / MANIFEST).write_text("{ not json")
+    with pytest.raises(CacheIntegrityError, match=r"manifest\.json: not a valid manifest.*not writable"):
+        build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
+
+
 def test_verified_read_refuses_altered_bytes(built, cache_copy):
     """The store never parses bytes it has not verified."""
     _, root = cache_copy
@@ -953,3 +961,4 @@ def test_need_local_with_two_optima(built, monkeypatch):
     _no_work(monkeypatch)
     ds = build_dataset(built.spec, cache_dir=built.cache, n_jobs=1, progress=False, need_local=True)
     assert ds.n_branches == 2
+
