@@ -123,15 +123,6 @@ class ReportConfig:
     report: ReportSettings = field(default_factory=ReportSettings)
 
 
-def min_samples(test_frac: float) -> int:
-    """Smallest dataset size whose split (``round(test_frac * n)`` test loads, the rest training)
-    leaves at least one load on each side."""
-    n = 2
-    while not (round(test_frac * n) >= 1 and n - round(test_frac * n) >= 1):
-        n += 1
-    return n
-
-
 def check_run_settings(cfg, n_samples: int | None = None) -> None:
     """Refuse, before any work, settings no run can serve: ``local_frac`` outside [0, 1],
     ``data.test_frac`` outside (0, 1), ``data.shard_size`` < 1, and (given the resolved size)
@@ -148,6 +139,7 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
         raise ConfigError(f"data.shard_size={cfg.data.shard_size}: expected an integer >= 1 "
                           "(loads per cached Parquet shard; default 100)")
     if n_samples is not None:
+        from .trainset import min_samples
         need = min_samples(tf)
         if int(n_samples) < need:
             raise ConfigError(

@@ -55,7 +55,8 @@ def get_dataset(cfg, net, progress=None):
     spec = dataset_spec(cfg, net)
     cache = cfg.data.cache_dir or None
     ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
-                       scheduler_address=cfg.parallel.scheduler_address or None, progress=progress)
+                       scheduler_address=cfg.parallel.scheduler_address or None, progress=progress,
+                       need_local=float(cfg.get("local_frac", 0.0)) > 0)
     return spec, ds
 
 

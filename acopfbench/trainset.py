@@ -6,6 +6,7 @@ label are skipped (counted in ``info``); the test split is always labelled globa
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -14,6 +15,8 @@ import numpy as np
 import pandas as pd
 
 from .errors import ConfigError, DatasetError
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from .dataset import LabelledDataset
@@ -68,6 +71,31 @@ def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> 
     return n_train, n_test
 
 
+def _fit_local_share(train_ids: np.ndarray, has_local: np.ndarray, local_frac: float, rng, case: str):
+    """(training ids, number of local labels) with exactly ``round(local_frac * n)`` local labels.
+
+    Where the split's samples with a strictly local solution are too few for that share (a local
+    optimum that vanishes on part of the load range, as on WB2), the share is kept exact on a
+    smaller training set: samples without a local solution (which could only carry the global
+    label) are left out, chosen with the seed, until the share fits.  No local solution at all is a
+    :class:`DatasetError`."""
+    n = len(train_ids)
+    n_cand = int(has_local.sum())
+    if int(round(local_frac * n)) <= n_cand:
+        return train_ids, int(round(local_frac * n))
+    if n_cand == 0:
+        raise DatasetError(
+            f"{case}: local_frac={local_frac} needs training samples with a strictly local solution, but none "
+            f"of the {n} training samples has one (see the dataset summary for failed or vanished branches)")
+    m = n
+    while int(round(local_frac * m)) > n_cand:
+        m -= 1
+    global_only = np.flatnonzero(~has_local)
+    drop = set(rng.choice(global_only, size=n - m, replace=False).tolist())
+    keep = np.array([i not in drop for i in range(n)])
+    return train_ids[keep], int(round(local_frac * m))
+
+
 def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_frac: float = 0.1,
                  local_choice: str = "worst") -> TrainingSet:
     """Exactly ``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
@@ -96,14 +124,14 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
     else:
         loc = loc.groupby("sample").sample(n=1, random_state=seed).set_index("sample")
     has_local = np.isin(train_ids, loc.index.to_numpy())
-    n_train = len(train_ids)
-    n_local = int(round(local_frac * n_train))
+    n_split = len(train_ids)
     candidates = train_ids[has_local]
-    if n_local > len(candidates):
-        raise DatasetError(
-            f"{case}: local_frac={local_frac} needs {n_local} training samples "
-            f"with a strictly local solution, but only {len(candidates)} of {n_train} have one "
-            f"(see the dataset summary for failed or vanished branches)")
+    train_ids, n_local = _fit_local_share(train_ids, has_local, local_frac, rng, case)
+    n_train = len(train_ids)
+    if n_train < n_split:
+        log.warning("%s: only %d of %d training samples have a strictly local solution; local_frac=%s is kept "
+                    "exact on %d training samples (%d samples without a local solution left out)",
+                    case, len(candidates), n_split, local_frac, n_train, n_split - n_train)
     local_ids = set(rng.choice(candidates, size=n_local, replace=False).tolist()) if n_local else set()
     rows = []
     for sid in train_ids:
@@ -121,6 +149,7 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
         df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
         df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
     info = {"n_train": n_train, "n_test": int(n_test), "n_local": n_local, "local_frac": local_frac,
+            "n_train_split": n_split, "train_left_out_without_local": n_split - n_train,
             "samples_without_global": dropped, "train_with_local_available": int(has_local.sum()),
             "local_choice": local_choice, "seed": seed}
     return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info)

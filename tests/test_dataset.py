@@ -466,12 +466,33 @@ def test_training_set_local_frac_out_of_range(built, bad):
         training_set(built.ds, bad)
 
 
-def test_training_set_too_few_local_solutions(built):
-    """local_frac = 1 needs every training sample to have a local solution; drop some locals."""
+def test_training_set_too_few_local_solutions_keeps_the_share_exact(built):
+    """local_frac = 1 with a local optimum that vanished on some training loads (as on WB2): the
+    training set keeps only loads that have one, so every training label is still strictly local;
+    local_frac = 0.5 leaves out just enough loads without one; the test split is unchanged."""
     ds = built.ds
+    full = training_set(ds, 1.0)
     sol = ds.solutions[~((ds.solutions.branch == 1) & (ds.solutions["sample"] < 5))].reset_index(drop=True)
-    with pytest.raises(ValueError, match="strictly local solution"):
-        training_set(LabelledDataset(samples=ds.samples, solutions=sol, meta=ds.meta, branches=ds.branches), 1.0)
+    cut = LabelledDataset(samples=ds.samples, solutions=sol, meta=ds.meta, branches=ds.branches)
+    no_local = set(full.train["sample"]) & set(range(5))
+    assert no_local  # the dropped locals hit the training split
+    ts = training_set(cut, 1.0)
+    assert (ts.train.label == "local").all() and ts.n_local == len(ts.train)
+    assert len(ts.train) == full.info["n_train"] - len(no_local)
+    assert ts.info["train_left_out_without_local"] == len(no_local)
+    assert not set(ts.train["sample"]) & no_local
+    assert ts.test["sample"].tolist() == full.test["sample"].tolist()
+    ts2 = training_set(cut, 0.5)
+    assert ts2.n_local == round(0.5 * len(ts2.train)) == (ts2.train.label == "local").sum()
+
+
+def test_training_set_without_any_local_solution(built):
+    ds = built.ds
+    sol = ds.solutions[ds.solutions.branch == 0].reset_index(drop=True)
+    cut = LabelledDataset(samples=ds.samples, solutions=sol, meta=ds.meta, branches=ds.branches)
+    with pytest.raises(DatasetError, match="none of the .* training samples has one"):
+        training_set(cut, 0.25)
+    assert training_set(cut, 0.0).n_local == 0
 
 
 # ------------------------------------------------------------------------------------------------

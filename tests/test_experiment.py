@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from acopfbench.config import check_run_settings, min_samples, register
+from acopfbench.config import check_run_settings, register
+from acopfbench.trainset import min_samples
 from acopfbench.errors import ConfigError, InputError
 
 REPO = Path(__file__).resolve().parents[1]
