@@ -93,6 +93,7 @@ from fractions import Fraction
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import CertificateError
 from .network import Network
 from .relaxation import bus_pairs, check_convex_cost, pair_angle_limits, voltage_product_bounds
 
@@ -120,10 +121,6 @@ DEFAULT_CLARABEL_SETTINGS: dict = {
 
 KINDS = ("soc", "sdp")
 _U = 2.0 ** -53  # unit roundoff of IEEE double
-
-
-class CertificateError(ValueError):
-    """A relaxation that cannot be built as asked (unknown kind, unknown setting)."""
 
 
 # ------------------------------------------------------------------------------------------------
@@ -529,6 +526,40 @@ class ConicRelaxation:
         """What determines the bound (for a dataset key): kind, proof version, Clarabel settings."""
         return {"kind": f"{self.kind}_conic_dual", "version": CERTIFICATE_VERSION,
                 "clarabel": dict(self.clarabel_settings)}
+
+    def lift(self, vm, va, pg, qg) -> np.ndarray:
+        """The point ``x`` an AC state maps to (vm p.u., va rad, pg, qg p.u.): ``w = vm^2``,
+        ``wr + j wi = V_i conj(V_j)`` on every edge (fill-in edges included)."""
+        vm, va = np.asarray(vm, float), np.asarray(va, float)
+        i, j = self.edge_f, self.edge_t
+        vv, d = vm[i] * vm[j], va[i] - va[j]
+        return np.r_[vm ** 2, vv * np.cos(d), vv * np.sin(d), pg, qg].astype(float)
+
+    def cone_violation(self, x, pd=None, qd=None) -> dict:
+        """Largest violation (p.u. or p.u.^2) at ``x`` of each kind of constraint: ``zero``
+        (power balance), ``nonneg`` (cuts), ``soc`` (thermal limits and Jabr's cones), ``psd``
+        (``-lambda_min`` of the clique matrices) and ``box``."""
+        pd, qd = self.net.check_loads(pd, qd)
+        b_all = self._b(pd, qd)
+        x = np.asarray(x, float)
+        out = {"zero": 0.0, "nonneg": 0.0, "soc": 0.0, "psd": 0.0}
+        for blk, (off, size) in zip(self.blocks, self._offsets):
+            if blk.kind == "psd":
+                s = np.zeros(blk.dim * blk.dim)
+                np.add.at(s, blk.rows, -blk.vals * x[blk.cols])
+                v = max(0.0, -float(np.linalg.eigvalsh(s.reshape(blk.dim, blk.dim))[0]))
+            else:
+                s = b_all[off:off + size].copy()
+                np.add.at(s, blk.rows, -blk.vals * x[blk.cols])
+                if blk.kind == "zero":
+                    v = float(np.max(np.abs(s)))
+                elif blk.kind == "nonneg":
+                    v = max(0.0, -float(np.min(s)))
+                else:
+                    v = max(0.0, float(np.linalg.norm(s[1:]) - s[0]))
+            out[blk.kind] = max(out[blk.kind], v)
+        out["box"] = float(max(0.0, np.max(self.lb - x), np.max(x - self.ub)))
+        return out
 
     def _b(self, pd, qd) -> np.ndarray:
         b = np.concatenate(self._b_static)

@@ -25,3 +25,7 @@ class CacheIntegrityError(InputError):
 class DatasetError(InputError):
     """A dataset that cannot serve the requested run (every sample infeasible, no local optimum
     for ``local_frac > 0``, ...); the message says what was found and what to change."""
+
+
+class CertificateError(InputError):
+    """A certificate that cannot be built as asked (unknown relaxation kind or solver setting)."""

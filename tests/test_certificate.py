@@ -1,0 +1,273 @@
+"""Tests of acopfbench/certificate.py: rigorous SOC and SDP lower bounds proved from Clarabel's dual.
+
+References: PGLib-OPF v23.07 BASELINE table (AC objective and SOC gap of PowerModels'
+SOCWRPowerModel), the certified optima of /work/shared/cases/bukhsh/KNOWN_OPTIMA.md, the IPOPT
+bound of acopfbench.relaxation (a second solver of the same SOC relaxation), and an independent
+evaluation of the proof in rational arithmetic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acopfbench.acopf import ACOPF
+from acopfbench.cases import load_case
+from acopfbench.certificate import (CERTIFIED_GAP, ConicRelaxation, _into_soc, _psd_factor, certify,
+                                    chordal_cliques, suboptimality)
+from acopfbench.dataset import sample_loads
+from acopfbench.errors import CertificateError, InputError
+from acopfbench.network import read_network
+from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
+
+SHARED = Path("/work/shared/cases")
+
+#: PGLib v23.07 BASELINE: case -> (AC objective $/h, SOC gap %), PowerModels + Ipopt.
+PGLIB_BASELINE = {
+    "pglib_opf_case5_pjm": (1.7552e4, 14.55),
+    "pglib_opf_case30_ieee": (8.2085e3, 18.84),
+    "pglib_opf_case118_ieee": (9.7214e4, 0.91),
+}
+
+
+def _shared(rel: str):
+    path = SHARED / rel
+    if not path.is_file():
+        pytest.skip(f"{path} not available")
+    return read_network(path)
+
+
+@pytest.fixture(scope="module")
+def net22():
+    return load_case("22")
+
+
+# ------------------------------------------------------------------------------------------------
+# the 22-bus certificates, now proved
+# ------------------------------------------------------------------------------------------------
+
+def test_case22loop_global_labels_certified_on_sampled_loads(net22):
+    """Nominal load and 20 loads of the dataset's sampler (+-1 %): the global label (ACOPF from
+    flat) is certified by the rigorous SOC bound on every one (measured gaps 1.9e-11 .. 3.6e-10)."""
+    ac, rel = ACOPF(net22), ConicRelaxation(net22, "soc")
+    pds, qds = sample_loads(net22, range(20), 0.01, 0)
+    loads = [(net22.pd, net22.qd)] + list(zip(pds, qds))
+    gaps = []
+    for pd, qd in loads:
+        label = ac.solve(pd, qd, start="flat")
+        assert label.success
+        res = rel.solve(pd, qd)
+        assert res.success, res.status
+        gaps.append(optimality_gap(label.objective, res.lower_bound))
+        assert certify(label.objective, res.lower_bound)
+    assert len(gaps) == 21
+    assert max(gaps) <= 1e-8  # far inside the 1e-4 certificate
+    assert min(gaps) >= -1e-9  # a bound above the label would exceed its feasibility tolerance
+
+
+def test_case22loop_local_label_proved_suboptimal(net22):
+    res = ConicRelaxation(net22, "soc").solve()
+    at_least, at_most = suboptimality(5929.14142, 4538.80093, res.lower_bound)
+    assert at_least == pytest.approx(0.23449, abs=1e-5)  # 30.6 % above the global = 23.4 % of itself
+    assert 0 <= at_most - at_least < 1e-8
+
+
+# ------------------------------------------------------------------------------------------------
+# 39 and 118: SOC too loose, the chordal SDP certifies
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, f_global, soc_gap, sdp_gap_max", [
+    ("39", 41864.1774, 2.275e-4, 6e-5),      # measured SDP gap 5.0e-5
+    ("118", 129625.026, 2.270e-3, 5e-6),     # measured SDP gap 1.8e-6
+])
+def test_sdp_certifies_where_soc_does_not(name, f_global, soc_gap, sdp_gap_max):
+    net = load_case(name)
+    ac = ACOPF(net).solve()
+    assert ac.success and abs(ac.objective - f_global) / f_global < 1e-6
+    soc = ConicRelaxation(net, "soc").solve()
+    sdp = ConicRelaxation(net, "sdp").solve()
+    assert soc.success and sdp.success
+    g_soc = optimality_gap(ac.objective, soc.lower_bound)
+    g_sdp = optimality_gap(ac.objective, sdp.lower_bound)
+    assert g_soc == pytest.approx(soc_gap, rel=2e-3)
+    assert not certify(ac.objective, soc.lower_bound)
+    assert 0 <= g_sdp <= sdp_gap_max < CERTIFIED_GAP
+    assert certify(ac.objective, sdp.lower_bound)
+    assert sdp.lower_bound >= soc.lower_bound
+    assert sdp.max_clique > 2
+
+
+# ------------------------------------------------------------------------------------------------
+# the published SOC gaps, with the rigorous bound; agreement with the IPOPT relaxation
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("case", sorted(PGLIB_BASELINE))
+def test_pglib_rigorous_soc_gap_matches_published(case):
+    net = _shared(f"pglib/{case}.m")
+    f_pub, gap_pub = PGLIB_BASELINE[case]
+    ac = ACOPF(net).solve()
+    assert ac.success and abs(ac.objective - f_pub) / f_pub < 1e-4
+    res = ConicRelaxation(net, "soc").solve()
+    assert res.success, res.status
+    assert res.lower_bound <= ac.objective
+    assert abs(100 * optimality_gap(ac.objective, res.lower_bound) - gap_pub) <= 0.05
+    ipopt = SOCRelaxation(net).solve()  # a second solver of the same relaxation
+    assert res.lower_bound == pytest.approx(ipopt.lower_bound, rel=2e-6)
+    sdp = ConicRelaxation(net, "sdp").solve()
+    assert res.lower_bound - 1e-6 * abs(res.lower_bound) <= sdp.lower_bound <= ac.objective
+
+
+# ------------------------------------------------------------------------------------------------
+# the relaxations contain every AC point
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", ["soc", "sdp"])
+def test_lifted_ac_solution_satisfies_every_constraint(kind):
+    # case30_ieee: angle limits (half-planes and LNCs) on every branch, thermal limits, taps
+    net = _shared("pglib/pglib_opf_case30_ieee.m")
+    ac = ACOPF(net).solve()
+    rel = ConicRelaxation(net, kind)
+    assert rel.n_ang == rel.n_pair and rel.n_lnc == rel.n_pair and len(rel.lim) == net.n_branch
+    v = rel.cone_violation(rel.lift(ac.vm, ac.va, ac.pg, ac.qg))
+    assert v["zero"] < 1e-8  # the balance at IPOPT's point
+    assert v["nonneg"] == 0.0 and v["box"] == 0.0  # margins keep the AC point strictly inside
+    assert v["soc"] < 1e-12 and v["psd"] < 1e-12
+    # an arbitrary state within the voltage and angle limits (not an optimum, so without thermal
+    # limits): Jabr's cones, the PSD blocks, the cuts and the box hold at every lifted point
+    unlimited = ConicRelaxation(dataclasses.replace(net, rate_a=np.full(net.n_branch, np.inf)), kind)
+    rng = np.random.default_rng(0)
+    vm = rng.uniform(net.vmin, net.vmax)
+    va = rng.uniform(-0.05, 0.05, net.n_bus)  # branch angle differences within +-0.1 rad < 30 degrees
+    v = unlimited.cone_violation(unlimited.lift(vm, va, net.pmin, net.qmin))
+    assert v["box"] == 0.0
+    assert v["soc"] < 1e-12 and v["psd"] < 1e-12 and v["nonneg"] == 0.0
+
+
+# ------------------------------------------------------------------------------------------------
+# the proof: valid for any dual point, exact
+# ------------------------------------------------------------------------------------------------
+
+def test_bound_is_valid_for_perturbed_and_zero_duals(net22):
+    """Weak duality with a box needs no dual feasibility: a perturbed dual gives a lower (but
+    valid) bound, the zero dual gives exactly the cheapest generation within the limits."""
+    rel = ConicRelaxation(net22, "soc")
+    f_ac = ACOPF(net22).solve().objective
+    import clarabel
+    st = clarabel.DefaultSettings()
+    for k, v in rel.clarabel_settings.items():
+        setattr(st, k, v)
+    sol = clarabel.DefaultSolver(rel._P, rel._q, rel._A, rel._b(net22.pd, net22.qd), rel._cones, st).solve()
+    z = np.asarray(sol.z) * rel.cost_scale
+    best = rel.prove(z, net22.pd, net22.qd)
+    assert best <= f_ac
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        lb = rel.prove(z * (1 + 0.05 * rng.standard_normal(len(z))), net22.pd, net22.qd)
+        assert np.isfinite(lb) and lb <= best <= f_ac
+    lb0 = rel.prove(np.zeros_like(z), net22.pd, net22.qd)
+    c = net22.cost
+    per_gen = [min(c[g, 0] + c[g, 1] * p + (c[g, 2] * p * p if c.shape[1] > 2 else 0.0)
+                   for p in (net22.pmin[g], net22.pmax[g])) for g in range(net22.n_gen)]
+    assert lb0 == pytest.approx(sum(per_gen), abs=1e-9)
+
+
+def _independent_bound(rel, z, pd, qd) -> Fraction:
+    """The proof recomputed in Fractions, entry by entry (no integer scaling)."""
+    parts = rel.dual_in_cone(z)
+    b_all = rel._b(pd, qd)
+    r = [Fraction(float(v)) for v in rel.c1]
+    const = Fraction(rel.c0)
+    for blk, (off, size), (what, val) in zip(rel.blocks, rel._offsets, parts):
+        if what == "vec":
+            zf = [Fraction(float(v)) for v in val]
+            for i in range(size):
+                const -= Fraction(float(b_all[off + i])) * zf[i]
+        else:
+            lmat, n = val
+            lf = [[Fraction(float(lmat[a, k])) for k in range(n)] for a in range(n)]
+            zf = [sum((lf[a][k] * lf[c][k] for k in range(n)), Fraction(0)) for a in range(n) for c in range(n)]
+        for row, col, v in zip(blk.rows.tolist(), blk.cols.tolist(), blk.vals.tolist()):
+            r[col] += Fraction(v) * zf[row]
+    total = const
+    for j in range(rel.nx):
+        lo, hi, a2 = Fraction(float(rel.lb[j])), Fraction(float(rel.ub[j])), Fraction(float(rel.c2[j]))
+        cands = [lo, hi]
+        if a2 > 0:
+            xs = -r[j] / (2 * a2)
+            if lo <= xs <= hi:
+                cands.append(xs)
+        total += min(a2 * x * x + r[j] * x for x in cands)
+    return total
+
+
+@pytest.mark.parametrize("kind", ["soc", "sdp"])
+def test_proof_is_exact(kind):
+    net = _shared("pglib/pglib_opf_case5_pjm.m")  # quadratic costs, thermal limits, angle cuts
+    rel = ConicRelaxation(net, kind)
+    import clarabel
+    st = clarabel.DefaultSettings()
+    for k, v in rel.clarabel_settings.items():
+        setattr(st, k, v)
+    sol = clarabel.DefaultSolver(rel._P, rel._q, rel._A, rel._b(net.pd, net.qd), rel._cones, st).solve()
+    z = np.asarray(sol.z) * rel.cost_scale
+    got = rel.prove(z, net.pd, net.qd)
+    want = _independent_bound(rel, z, net.pd, net.qd)
+    assert Fraction(got) <= want  # rounded down ...
+    assert Fraction(math.nextafter(got, math.inf)) > want  # ... by less than one ulp
+
+
+def test_dual_cone_moves_are_exact():
+    z = _into_soc(np.array([0.1, 0.3, 0.4]))
+    assert Fraction(z[0]) ** 2 >= Fraction(z[1]) ** 2 + Fraction(z[2]) ** 2
+    assert z[0] == pytest.approx(0.5, rel=1e-15)
+    inside = np.array([2.0, 0.3, 0.4])
+    assert np.array_equal(_into_soc(inside), inside)
+    # an indefinite 2 x 2 (svec: z00, sqrt2 z01, z11) gets a factor of a PSD neighbour
+    l = _psd_factor(np.array([1.0, np.sqrt(2) * 1.0000001, 1.0]), 2)
+    assert np.allclose(l @ l.T, [[1, 1], [1, 1]], atol=1e-6)
+
+
+# ------------------------------------------------------------------------------------------------
+# chordal extension, failures, settings
+# ------------------------------------------------------------------------------------------------
+
+def test_chordal_cliques_of_a_ring():
+    n = 8
+    ring = [(i, (i + 1) % n) for i in range(n)]
+    cliques, fill = chordal_cliques(n, ring)
+    assert len(fill) == n - 3 and len(cliques) == n - 2 and all(len(c) == 3 for c in cliques)
+    for i, j in ring:
+        assert any(i in c and j in c for c in cliques)
+    tree = [(0, 1), (1, 2), (1, 3)]
+    cliques, fill = chordal_cliques(4, tree)
+    assert fill == [] and sorted(map(tuple, cliques)) == [(0, 1), (1, 2), (1, 3)]
+
+
+def test_infeasible_load_is_recorded_not_raised(net22):
+    res = ConicRelaxation(net22, "soc").solve(50 * net22.pd, 50 * net22.qd)
+    assert res.status != "Solved"
+    assert res.summary()["status"] == res.status
+    if res.success:  # any proved bound is valid; on an infeasible problem it may be anything finite
+        assert np.isfinite(res.lower_bound)
+    else:
+        assert np.isnan(res.lower_bound)
+
+
+def test_bad_settings_are_input_errors(net22):
+    with pytest.raises(CertificateError, match="unknown relaxation kind 'qc'"):
+        ConicRelaxation(net22, "qc")
+    with pytest.raises(InputError, match="unknown Clarabel setting 'tol_gapp'"):
+        ConicRelaxation(net22, "soc", {"tol_gapp": 1e-8})
+    concave = dataclasses.replace(net22, cost=np.c_[net22.cost[:, :2], -np.ones(net22.n_gen)])
+    with pytest.raises(RelaxationError, match="negative quadratic"):
+        ConicRelaxation(concave, "soc")
+
+
+def test_settings_name_what_determines_the_bound(net22):
+    s = ConicRelaxation(net22, "sdp").settings()
+    assert s["kind"] == "sdp_conic_dual" and s["version"] >= 1 and s["clarabel"]["tol_feas"] == 1e-9
