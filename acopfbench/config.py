@@ -26,6 +26,7 @@ class MethodConfig:
     start_options: Optional[str] = None  # lagrangian_relabel: near | warm | default
     max_rounds: Optional[int] = None  # iterative
     rtol: Optional[float] = None  # iterative
+    output_map: Optional[str] = None  # baker2020: labels (default) | bounds (the paper's)
 
 
 @dataclass
