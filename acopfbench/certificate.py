@@ -76,11 +76,14 @@ f_lower) / f_global`` (:func:`acopfbench.relaxation.optimality_gap`) bounds how 
 above every feasible point; the label itself is IPOPT's point, feasible to its tolerance (1e-6
 p.u. violation at most, :data:`acopfbench.acopf.FEASIBILITY_TOL`).
 
-Use (built once per network, solved per load; the lead wires this into the dataset's certificate)::
+Use (built once per network, solved per load)::
 
     rel = ConicRelaxation(net, kind="soc")     # or "sdp"
     res = rel.solve(pd, qd)                    # CertificateResult; res.lower_bound is rigorous
     certified = certify(f_global, res.lower_bound)   # gap <= CERTIFIED_GAP
+
+    cert = Certifier(net)                      # SOC first, the SDP where SOC does not certify
+    res, gap, certified = cert.certify(f_global, pd, qd)
 """
 
 from __future__ import annotations
@@ -274,6 +277,53 @@ def suboptimality(f_label: float, f_global: float, lower_bound: float) -> tuple[
     f_label`` (``f*`` is at least the proved bound)."""
     f = float(f_label)
     return (f - float(f_global)) / f, (f - float(lower_bound)) / f
+
+
+def relaxation_settings(kind: str, settings: dict | None = None) -> dict:
+    """What determines a bound of relaxation ``kind`` (for a dataset key), without building it:
+    the kind, :data:`CERTIFICATE_VERSION` and the Clarabel settings."""
+    if kind not in KINDS:
+        raise CertificateError(f"unknown relaxation kind {kind!r}; valid: {', '.join(KINDS)}")
+    return {"kind": f"{kind}_conic_dual", "version": CERTIFICATE_VERSION,
+            "clarabel": {**DEFAULT_CLARABEL_SETTINGS, **(settings or {})}}
+
+
+class Certifier:
+    """Escalating certificates for one network: the relaxations ``kinds`` (built on first use) are
+    tried in order for a load until one certifies the global label (``gap <= tol``); the result of
+    the last one tried is returned, so a label that no relaxation certifies carries the tightest
+    bound's gap.  The default ``("soc", "sdp")`` certifies case22loop by SOC (0.001 s) and case39,
+    case118mod by the chordal SDP (0.07 s, 0.36 s a load; benchmarks/RESULTS_certificate.md)."""
+
+    def __init__(self, net: Network, kinds=("soc", "sdp"), tol: float = CERTIFIED_GAP, settings: dict | None = None):
+        for k in kinds:
+            relaxation_settings(k, None)
+        if not kinds:
+            raise CertificateError("Certifier needs at least one relaxation kind")
+        self.net, self.kinds, self.tol, self.settings_override = net, tuple(kinds), float(tol), settings
+        self.relaxations: dict[str, ConicRelaxation] = {}
+
+    def relaxation(self, kind: str) -> "ConicRelaxation":
+        if kind not in self.relaxations:
+            self.relaxations[kind] = ConicRelaxation(self.net, kind, self.settings_override)
+        return self.relaxations[kind]
+
+    def settings(self) -> dict:
+        return {"kinds": list(self.kinds), "tol": self.tol,
+                "relaxations": [relaxation_settings(k, self.settings_override) for k in self.kinds]}
+
+    def certify(self, f_global: float, pd=None, qd=None) -> tuple[CertificateResult, float, bool]:
+        """``(result, gap, certified)`` for the global label of cost ``f_global`` ($/h) at loads
+        (pd, qd); ``gap`` is NaN when no bound was proved or ``f_global`` is NaN (then only the
+        first relaxation is solved: there is no label to certify, the bound is still recorded)."""
+        res, gap = None, float("nan")
+        for kind in (self.kinds if np.isfinite(f_global) else self.kinds[:1]):
+            res = self.relaxation(kind).solve(pd, qd)
+            gap = ((float(f_global) - res.lower_bound) / float(f_global)
+                   if res.success and np.isfinite(f_global) else float("nan"))
+            if np.isfinite(gap) and gap <= self.tol:
+                return res, gap, True
+        return res, gap, False
 
 
 class ConicRelaxation:
@@ -524,8 +574,7 @@ class ConicRelaxation:
 
     def settings(self) -> dict:
         """What determines the bound (for a dataset key): kind, proof version, Clarabel settings."""
-        return {"kind": f"{self.kind}_conic_dual", "version": CERTIFICATE_VERSION,
-                "clarabel": dict(self.clarabel_settings)}
+        return relaxation_settings(self.kind, self.clarabel_settings)
 
     def lift(self, vm, va, pg, qg) -> np.ndarray:
         """The point ``x`` an AC state maps to (vm p.u., va rad, pg, qg p.u.): ``w = vm^2``,

@@ -18,7 +18,7 @@ import pytest
 
 from acopfbench.acopf import ACOPF
 from acopfbench.cases import load_case
-from acopfbench.certificate import (CERTIFIED_GAP, ConicRelaxation, _into_soc, _psd_factor, certify,
+from acopfbench.certificate import (CERTIFIED_GAP, Certifier, ConicRelaxation, _into_soc, _psd_factor, certify,
                                     chordal_cliques, suboptimality)
 from acopfbench.dataset import sample_loads
 from acopfbench.errors import CertificateError, InputError
@@ -271,3 +271,20 @@ def test_bad_settings_are_input_errors(net22):
 def test_settings_name_what_determines_the_bound(net22):
     s = ConicRelaxation(net22, "sdp").settings()
     assert s["kind"] == "sdp_conic_dual" and s["version"] >= 1 and s["clarabel"]["tol_feas"] == 1e-9
+
+
+def test_certifier_escalates_to_sdp_where_soc_is_loose():
+    net = load_case("39")
+    f = ACOPF(net).solve().objective
+    cert = Certifier(net)
+    res, gap, ok = cert.certify(f)
+    assert ok and res.kind == "sdp" and 0 <= gap <= 6e-5
+    assert set(cert.relaxations) == {"soc", "sdp"}
+    res, gap, ok = Certifier(net, kinds=("soc",)).certify(f)
+    assert not ok and res.kind == "soc" and gap == pytest.approx(2.275e-4, rel=2e-3)
+    no_label = Certifier(net)
+    res, gap, ok = no_label.certify(float("nan"))
+    assert not ok and np.isnan(gap) and res.kind == "soc" and res.success and set(no_label.relaxations) == {"soc"}
+    assert Certifier(net).settings()["relaxations"][1]["kind"] == "sdp_conic_dual"
+    with pytest.raises(CertificateError, match="'qc'"):
+        Certifier(net, kinds=("soc", "qc"))
