@@ -66,9 +66,11 @@ only the final sum is rounded, downwards.  The constraint data are the doubles o
 rounded sum of them: a bus's balance row is the unsummed list of its branches' terms), so the
 bound is a bound on the ACOPF with exactly those data.  The only coefficients that are not data
 are the cuts' (sines, cosines, products of bounds) and the box bounds derived from them; each is
-loosened by a margin that covers its rounding error: ``64 u (sum_k |a_k| max|x_k| + |b|)`` on a
-cut (``u = 2^-53``; each coefficient takes fewer than ten roundings and one libm call of at most a
-few ulp), ``64 u vmax_i vmax_j`` on a voltage-product bound, ``4 u vmax^2`` on ``w``.  The margins
+loosened by a margin that covers its rounding error: ``64 u (sum_k M_k max|x_k| + M_b)`` on a
+cut, ``M`` the product of the magnitudes each coefficient is computed from (``|sin|, |cos| <= 1``,
+voltage bounds), so that a coefficient rounding to nearly 0 is covered too (``u = 2^-53``; each
+coefficient takes fewer than ten roundings and one libm call of at most a few ulp, on arguments
+that carry one rounding), ``64 u vmax_i vmax_j`` on a voltage-product bound, ``4 u vmax^2`` on ``w``.  The margins
 move the bound by ~1e-14 relative.
 
 What the bound does not prove: that the global *label* is feasible.  ``gap = (f_global -
@@ -407,10 +409,12 @@ class ConicRelaxation:
         # --- linear cuts (non-negative orthant): s = coef' x + c0 + margin >= 0 ------------------
         cut_rows, cut_cols, cut_vals, cut_b = [], [], [], []
 
-        def add_cut(cols, vals, const):
-            """One cut ``sum vals x[cols] + const >= 0``, loosened by its rounding margin."""
+        def add_cut(cols, vals, const, mags, mag_const):
+            """One cut ``sum vals x[cols] + const >= 0``, loosened by its rounding margin.  ``mags``
+            and ``mag_const`` bound the magnitudes of the factors each coefficient is computed
+            from (|sin|, |cos| <= 1), so the margin covers a coefficient that rounds to ~0 too."""
             cols, vals = np.asarray(cols, int), np.asarray(vals, float)
-            margin = 64 * _U * (np.sum(np.abs(vals) * xmax[cols]) + abs(const))
+            margin = 64 * _U * (np.sum(np.asarray(mags, float) * xmax[cols]) + abs(mag_const))
             r = len(cut_b)
             cut_rows.extend([r] * len(cols))
             cut_cols.extend(cols.tolist())
@@ -420,8 +424,8 @@ class ConicRelaxation:
         ang = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= np.pi))
         for p in ang.tolist():
             cr, ci = nb + p, nb + ne + p
-            add_cut([cr, ci], [np.sin(hi[p]), -np.cos(hi[p])], 0.0)
-            add_cut([cr, ci], [-np.sin(lo[p]), np.cos(lo[p])], 0.0)
+            add_cut([cr, ci], [np.sin(hi[p]), -np.cos(hi[p])], 0.0, [1.0, 1.0], 0.0)
+            add_cut([cr, ci], [-np.sin(lo[p]), np.cos(lo[p])], 0.0, [1.0, 1.0], 0.0)
         lnc = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (lo >= -np.pi / 2) & (hi <= np.pi / 2) & (lo < hi))
         for p in lnc.tolist():
             i, j = int(pf_[p]), int(pt_[p])
@@ -432,8 +436,11 @@ class ConicRelaxation:
             pr, pi_ = sfv * stv * np.cos(phi), sfv * stv * np.sin(phi)
             b1 = vf_ub * vt_ub * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)
             b2 = -vf_lb * vt_lb * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)
-            add_cut([cr, ci, i, j], [pr, pi_, -vt_ub * np.cos(d) * stv, -vf_ub * np.cos(d) * sfv], -b1)
-            add_cut([cr, ci, i, j], [pr, pi_, -vt_lb * np.cos(d) * stv, -vf_lb * np.cos(d) * sfv], -b2)
+            spread = vf_lb * vt_lb + vf_ub * vt_ub
+            add_cut([cr, ci, i, j], [pr, pi_, -vt_ub * np.cos(d) * stv, -vf_ub * np.cos(d) * sfv], -b1,
+                    [sfv * stv, sfv * stv, vt_ub * stv, vf_ub * sfv], vf_ub * vt_ub * spread)
+            add_cut([cr, ci, i, j], [pr, pi_, -vt_lb * np.cos(d) * stv, -vf_lb * np.cos(d) * sfv], -b2,
+                    [sfv * stv, sfv * stv, vt_lb * stv, vf_lb * sfv], vf_lb * vt_lb * spread)
         self.n_ang, self.n_lnc = len(ang), len(lnc)
         if cut_b:
             blocks.append(_Block("nonneg", len(cut_b), np.array(cut_rows), np.array(cut_cols),
