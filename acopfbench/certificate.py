@@ -273,12 +273,13 @@ def certify(f_global: float, lower_bound: float, tol: float = CERTIFIED_GAP) -> 
 
 
 def suboptimality(f_label: float, f_global: float, lower_bound: float) -> tuple[float, float]:
-    """How far a label of cost ``f_label`` is above the global optimum ``f*``, as fractions of
-    ``f_label``: ``(at_least, at_most)`` with ``at_least = (f_label - f_global) / f_label`` (``f*``
-    is at most the cost ``f_global`` of the global label) and ``at_most = (f_label - lower_bound) /
-    f_label`` (``f*`` is at least the proved bound)."""
+    """How far a label of cost ``f_label`` is above the global optimum ``f*``, as a fraction of
+    ``f*``: ``(at_least, at_most)``, ``at_least = (f_label - f_global) / f_global`` (``f*`` is at
+    most the cost of the global label) and ``at_most = (f_label - lower_bound) / lower_bound``
+    (``f*`` is at least the proved bound); both bounds on ``(f_label - f*) / f*`` for positive
+    costs."""
     f = float(f_label)
-    return (f - float(f_global)) / f, (f - float(lower_bound)) / f
+    return (f - float(f_global)) / float(f_global), (f - float(lower_bound)) / float(lower_bound)
 
 
 def relaxation_settings(kind: str, settings: dict | None = None) -> dict:

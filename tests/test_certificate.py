@@ -73,7 +73,7 @@ def test_case22loop_global_labels_certified_on_sampled_loads(net22):
 def test_case22loop_local_label_proved_suboptimal(net22):
     res = ConicRelaxation(net22, "soc").solve()
     at_least, at_most = suboptimality(5929.14142, 4538.80093, res.lower_bound)
-    assert at_least == pytest.approx(0.23449, abs=1e-5)  # 30.6 % above the global = 23.4 % of itself
+    assert at_least == pytest.approx(0.30632, abs=1e-5)  # 30.63 % above the global optimum
     assert 0 <= at_most - at_least < 1e-8
 
 
