@@ -480,7 +480,9 @@ class ConicRelaxation:
 
         # --- objective ----------------------------------------------------------------------------
         coef = net.cost
-        self.c0 = float(np.sum(coef[:, 0])) if coef.shape[1] > 0 else 0.0
+        #: the generators' constant costs, summed exactly in the proof (``c0`` is their float sum)
+        self.c0_terms = np.asarray(coef[:, 0], float) if coef.shape[1] > 0 else np.zeros(0)
+        self.c0 = float(np.sum(self.c0_terms))
         self.c1 = np.zeros(nx)
         self.c2 = np.zeros(nx)
         if coef.shape[1] > 1:
@@ -722,7 +724,7 @@ class ConicRelaxation:
         # constant: c0 - b' z
         bn, kb = _dyadic(np.concatenate(b_list))
         bz = int(np.dot(bn, zn)) if len(bn) else 0
-        total = Fraction(self.c0) - Fraction(bz, 1 << (kb + kz))
+        total = sum((Fraction(float(c)) for c in self.c0_terms), Fraction(0)) - Fraction(bz, 1 << (kb + kz))
         # box minima of the linear terms (c2 == 0): min(r l, r u)
         lin = np.flatnonzero(self.c2 == 0)
         lo_n, kl = _dyadic(np.where(np.isfinite(self.lb), self.lb, 0.0))

@@ -181,7 +181,7 @@ def _independent_bound(rel, z, pd, qd) -> Fraction:
     parts = rel.dual_in_cone(z)
     b_all = rel._b(pd, qd)
     r = [Fraction(float(v)) for v in rel.c1]
-    const = Fraction(rel.c0)
+    const = sum((Fraction(float(c)) for c in rel.net.cost[:, 0]), Fraction(0))
     for blk, (off, size), (what, val) in zip(rel.blocks, rel._offsets, parts):
         if what == "vec":
             zf = [Fraction(float(v)) for v in val]
