@@ -31,7 +31,8 @@ and, for the SDP relaxation, the fill-in edges of a chordal extension.  Constrai
   minors on the branches are the SOC constraints, so it is at least as tight;
 * the box ``l <= x <= u``: ``w`` in ``[vmin^2, vmax^2]``, ``wr, wi`` within PowerModels' voltage
   product bounds (:func:`acopfbench.relaxation.voltage_product_bounds`; ``+-vmax_i vmax_j`` on a
-  fill-in edge), ``pg``, ``qg`` within their limits; every side must be finite.
+  fill-in edge), ``pg``, ``qg`` within their limits.  An infinite side (none in the shipped
+  cases) gives no bound (``-inf``) unless the residual of its variable is exactly 0.
 
 The objective is the generation cost ``c0 + c1' pg + sum c2 pg^2`` ($/h), convex.
 
@@ -70,8 +71,8 @@ loosened by a margin that covers its rounding error: ``64 u (sum_k M_k max|x_k| 
 cut, ``M`` the product of the magnitudes each coefficient is computed from (``|sin|, |cos| <= 1``,
 voltage bounds), so that a coefficient rounding to nearly 0 is covered too (``u = 2^-53``; each
 coefficient takes fewer than ten roundings and one libm call of at most a few ulp, on arguments
-that carry one rounding), ``64 u vmax_i vmax_j`` on a voltage-product bound, ``4 u vmax^2`` on ``w``.  The margins
-move the bound by ~1e-14 relative.
+that carry one rounding), ``64 u vmax_i vmax_j`` on a voltage-product bound, ``4 u vmax^2`` on ``w``.
+Each margin is ~1e-13 p.u. or less, so the bound moves by a negligible amount.
 
 What the bound does not prove: that the global *label* is feasible.  ``gap = (f_global -
 f_lower) / f_global`` (:func:`acopfbench.relaxation.optimality_gap`) bounds how far the label is
