@@ -26,6 +26,7 @@ Command: ``python -m acopfbench.discover CASE [--json]``.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -34,6 +35,9 @@ import numpy as np
 
 from .acopf import ACOPF, SolveResult, Start, flat_start
 from .network import Network
+from .progress import Progress, emit_metrics
+
+log = logging.getLogger(__name__)
 
 OBJ_RTOL = 1e-6
 V_ATOL = 1e-3
@@ -193,18 +197,18 @@ def generate_starts(nlp: ACOPF, seed: int = 0, n_gaussian: int = 20, n_uniform: 
 
 def discover(net: Network, pd=None, qd=None, seed: int = 0, n_gaussian: int = 20, n_uniform: int = 20,
              windings: tuple[int, ...] = (1,), n_pairs: int = 0, nlp: ACOPF | None = None,
-             progress: bool = False) -> DiscoveryResult:
-    """Search the distinct local optima of the ACOPF of ``net`` at loads (pd, qd) (nominal when None)."""
+             progress: bool | None = False) -> DiscoveryResult:
+    """Search the distinct local optima of the ACOPF of ``net`` at loads (pd, qd) (nominal when None).
+    Progress: a bar when ``progress`` (None: when stderr is a terminal), log lines in any case."""
     nlp = ACOPF(net) if nlp is None else nlp
     t0 = time.perf_counter()
     optima: list[Optimum] = []
     by_kind: dict[str, int] = {}
     n = conv = 0
     starts = list(generate_starts(nlp, seed, n_gaussian, n_uniform, windings, n_pairs))
-    it = starts
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(starts, desc=f"discover {net.name}", unit="start")
+    log.info("discover %s: %d starts (%s)", net.name, len(starts),
+             ", ".join(f"{k} {sum(1 for s in starts if s[0] == k)}" for k in dict.fromkeys(s[0] for s in starts)))
+    it = Progress(len(starts), desc=f"discover {net.name}", unit="start", logger=log, bar=progress).iterate(starts)
     for kind, st in it:
         n += 1
         by_kind[kind] = by_kind.get(kind, 0) + 1
@@ -225,5 +229,10 @@ def discover(net: Network, pd=None, qd=None, seed: int = 0, n_gaussian: int = 20
         best = optima[0].objective
         for o in optima:
             o.gap = (o.objective - best) / abs(best)
-    return DiscoveryResult(case=net.name, optima=optima, starts=n, starts_by_kind=by_kind, converged=conv,
-                           time_s=time.perf_counter() - t0)
+    out = DiscoveryResult(case=net.name, optima=optima, starts=n, starts_by_kind=by_kind, converged=conv,
+                          time_s=time.perf_counter() - t0)
+    log.info("discover %s: %d distinct optima from %d starts (%d converged) in %.1f s: %s", net.name, len(optima), n,
+             conv, out.time_s, "; ".join(f"{o.objective:.2f} $/h (+{100 * o.gap:.2f} %, first by {o.found_by}, "
+                                         f"{o.hits} hits)" for o in optima) or "none")
+    emit_metrics({"time.discovery_s": out.time_s, "discovery.optima": len(optima)})
+    return out

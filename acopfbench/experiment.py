@@ -8,6 +8,7 @@ curves (``curves.csv``) and the trained weights (``weights.pt``).  Tracking is l
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -24,6 +25,9 @@ from .harness import evaluate
 from .methods import Context, get_method
 from .metrics import compute
 from .models import History, TrainConfig
+from .progress import emit_metrics
+
+log = logging.getLogger(__name__)
 
 
 def case_settings(cfg, net) -> dict:
@@ -52,8 +56,11 @@ def dataset_spec(cfg, net) -> DatasetSpec:
 def get_dataset(cfg, net, progress=None):
     spec = dataset_spec(cfg, net)
     cache = cfg.data.cache_dir or None
+    log.info("dataset %s: key %s, %d samples, variation %g: building or reading from the cache %s", net.name,
+             spec.key(), spec.n_samples, spec.variation, cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
     ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
                        scheduler_address=cfg.parallel.scheduler_address or None, progress=progress)
+    log.info("dataset %s ready in %.1f s at %s: %s", net.name, ds.build_time_s, ds.path, ds.summary())
     return spec, ds
 
 
@@ -75,7 +82,9 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     net = load_case(cfg.case)
+    log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
     spec, ds = get_dataset(cfg, net, progress=progress)
+    emit_metrics({"time.dataset_s": ds.build_time_s})
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
                       local_choice=cfg.data.local_choice)
     model_cfg = TrainConfig(**{k: (tuple(v) if k == "hidden" else v) for k, v in dict(cfg.model).items()})
@@ -87,6 +96,7 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     t0 = time.perf_counter()
     info = method.fit(ts.train)
     train_time = time.perf_counter() - t0
+    emit_metrics({"time.train_s": train_time})
     pred = method.predict(ts.test)
     df = evaluate(method, ts.test, ctx, pred, baselines=tuple(cfg.solver.baselines), progress=progress)
     metrics = compute(df, method.uses_ipopt)

@@ -10,12 +10,17 @@ same options, so that speed-ups are paired per load.  A failed solve keeps its s
 from __future__ import annotations
 
 import json
+import logging
+import time
 
 import numpy as np
 import pandas as pd
 
 from .acopf import SolveResult, Start, StartError, flat_start, random_start
 from .methods.base import Context, Method, Prediction
+from .progress import Progress, emit_metrics
+
+log = logging.getLogger(__name__)
 
 
 def paired_random_start(nlp, run_seed: int, sample: int) -> Start:
@@ -36,17 +41,18 @@ def _solve_record(prefix: str, res: SolveResult) -> dict:
 
 
 def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
-             baselines: tuple[str, ...] = ("flat", "random"), progress: bool = False) -> pd.DataFrame:
-    """Per-instance records of ``method`` on ``test`` (one row per test load)."""
+             baselines: tuple[str, ...] = ("flat", "random"), progress: bool | None = False) -> pd.DataFrame:
+    """Per-instance records of ``method`` on ``test`` (one row per test load).  Progress: a bar
+    when ``progress`` (None: when stderr is a terminal), log lines in any case."""
     nlp = ctx.acopf
     n = len(test)
     per_inf = pred.inference_time_s / max(1, n)
     rows = []
-    it = enumerate(test.itertuples())
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(it, total=n, desc=f"solve {method.name}", unit="load")
-    for i, r in it:
+    t0 = time.perf_counter()
+    log.info("evaluate %s on %d test loads (final solve + paired baselines %s)", method.name, n,
+             ", ".join(baselines) or "none")
+    bar = Progress(n, desc=f"solve {method.name}", unit="load", logger=log, bar=progress)
+    for i, r in enumerate(bar.iterate(test.itertuples())):
         base_starts = {b: flat_start(nlp) if b == "flat" else paired_random_start(nlp, ctx.seed, r.sample)
                        for b in baselines}
         own = None  # (start, result) of the method's final solve, reused by an identical baseline
@@ -84,4 +90,9 @@ def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
                 res = nlp.solve(r.pd, r.qd, start=st, options=ctx.ipopt_options)
             rec.update(_solve_record(f"{b}_", res))
         rows.append(rec)
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    dt = time.perf_counter() - t0
+    conv = float(df["success"].mean()) if "success" in df and len(df) else float("nan")
+    log.info("evaluate %s: %d test loads in %.1f s, converged share %.3f", method.name, n, dt, conv)
+    emit_metrics({"time.evaluate_s": dt})
+    return df

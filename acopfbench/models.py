@@ -15,12 +15,17 @@ GPU is used when one is there (``device="auto"``).
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from torch import nn
+
+from .progress import Progress, emit_metrics
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -92,9 +97,12 @@ class MLPRegressor:
     """An MLP from ``X`` to ``Y`` with standardised inputs; outputs standardised (linear output)
     or mapped from [0, 1] onto ``[y_lo, y_hi]`` (sigmoid output)."""
 
-    def __init__(self, config: TrainConfig | None = None, y_lo=None, y_hi=None):
+    def __init__(self, config: TrainConfig | None = None, y_lo=None, y_hi=None, name: str = "nn",
+                 progress: bool | None = None):
         self.cfg = config or TrainConfig()
         self.y_lo, self.y_hi = y_lo, y_hi
+        self.name = name  # in the log and the metrics: curve.<name>.train_loss / val_loss per epoch
+        self.progress = progress  # a bar in a terminal (None: when stderr is one); log lines always
         self.net: nn.Sequential | None = None
         self.history = History()
 
@@ -140,6 +148,10 @@ class MLPRegressor:
         t0 = time.perf_counter()
         gen = torch.Generator().manual_seed(cfg.seed)
         tr_t = torch.from_numpy(tr)
+        log.info("train %s: %d -> %d, hidden %s, %s; %d training / %d validation samples, at most %d epochs "
+                 "(patience %d) on %s", self.name, x.shape[1], y.shape[1], list(cfg.hidden), cfg.activation,
+                 len(tr), n_val, cfg.max_epochs, cfg.patience, self.device)
+        bar = Progress(cfg.max_epochs, desc=f"train {self.name}", unit="epoch", logger=log, bar=self.progress)
         for epoch in range(cfg.max_epochs):
             self.net.train()
             order = tr_t[torch.randperm(len(tr_t), generator=gen)]
@@ -152,6 +164,7 @@ class MLPRegressor:
                 opt.step()
                 tot += loss.item() * len(b)
             self.history.train_loss.append(tot / max(1, len(tr)))
+            stop = False
             if n_val:
                 self.net.eval()
                 with torch.no_grad():
@@ -162,12 +175,24 @@ class MLPRegressor:
                     self.history.best_epoch = epoch
                 else:
                     wait += 1
-                    if wait >= cfg.patience:
-                        break
+                    stop = wait >= cfg.patience
+            losses = {"train_loss": self.history.train_loss[-1]}
+            if n_val:
+                losses["val_loss"] = vl
+            emit_metrics({f"curve.{self.name}.{k}": v for k, v in losses.items()}, step=epoch)
+            bar.update(1, **losses)
+            if stop:
+                break
+        bar.close()
         if best_state is not None:
             self.net.load_state_dict(best_state)
         self.net.eval()
         self.history.time_s = time.perf_counter() - t0
+        h = self.history
+        log.info("train %s: %d epochs in %.1f s, best epoch %d, train loss %.4g, validation loss %s", self.name,
+                 len(h.train_loss), h.time_s, h.best_epoch, h.train_loss[-1] if h.train_loss else float("nan"),
+                 f"{best:.4g}" if n_val else "-")
+        emit_metrics({f"time.train_{self.name}_s": h.time_s})
         return self.history
 
     def _affine(self):

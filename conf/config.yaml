@@ -27,7 +27,10 @@ hydra:
     dir: runs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
   job:
+    name: acopfbench   # Hydra's job log is <run dir>/acopfbench.log, whatever the entry point
     chdir: false
+  help:
+    app_name: acopfbench
   callbacks:
     sweep_tracking:
       _target_: acopfbench.tracking.SweepCallback

@@ -32,7 +32,7 @@ class Baker2020(Method):
         lo = np.r_[net.pmin, net.vmin[net.gen_bus]]
         hi = np.r_[net.pmax, net.vmax[net.gen_bus]]
         cfg = TrainConfig(**{**self.ctx.train.__dict__, "activation": "sigmoid", "output": "sigmoid"})
-        nn = MLPRegressor(cfg, y_lo=lo, y_hi=hi)
+        nn = MLPRegressor(cfg, y_lo=lo, y_hi=hi, name=self.curve_prefix + "nn")
         h = nn.fit(x, y)
         self.models = {"nn": nn}
         self.pf = PowerFlow(net)

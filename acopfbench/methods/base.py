@@ -44,6 +44,7 @@ class Method:
 
     name = "method"
     uses_ipopt = True
+    curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
 
     def __init__(self, params: dict, ctx: Context):
         self.params = dict(params or {})

@@ -29,12 +29,12 @@ class LagrangianMethod(Method):
                              f"data.lagrangian_variants")
         x = loads_matrix(train)
         mu = np.hstack([col(train, "lam_p"), col(train, "lam_q")])
-        nn1 = MLPRegressor(self.ctx.train)
+        nn1 = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn1")
         h1 = nn1.fit(x, mu)
         ok = train[f"lag_{v}_success"].astype(bool).to_numpy()
         x2 = np.hstack([x, mu])[ok]
         y2 = np.hstack([col(train, f"lag_{v}_vm"), col(train, f"lag_{v}_va")])[ok]
-        nn2 = MLPRegressor(self.ctx.train)
+        nn2 = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn2")
         h2 = nn2.fit(x2, y2)
         self.models = {"nn1": nn1, "nn2": nn2}
         self.training_info = {"variant": v, "n_train_nn1": int(len(x)), "n_train_nn2": int(ok.sum()),

@@ -19,6 +19,7 @@ import pandas as pd
 
 from ..acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from ..models import MLPRegressor
+from ..progress import Progress
 from .base import Method, Prediction, loads_matrix
 from .lagrangian import LagrangianMethod
 
@@ -29,10 +30,12 @@ class LagrangianRelabel(Method):
     def fit(self, train: pd.DataFrame) -> dict:
         nlp = self.ctx.acopf
         alg1 = LagrangianMethod(self.params, self.ctx)
+        alg1.curve_prefix = "alg1_"
         info1 = alg1.fit(train)
         pred = alg1.predict(train)
         xs, lgs, lxs, keep, costs, labels = [], [], [], [], [], []
-        for i, (st, r) in enumerate(zip(pred.starts, train.itertuples())):
+        steps = Progress(len(train), desc="relabel training loads with Algorithm 1", unit="load")
+        for i, (st, r) in enumerate(steps.iterate(zip(pred.starts, train.itertuples()))):
             if st is None:
                 continue
             res = nlp.solve(r.pd, r.qd, start=st, options=self.ctx.ipopt_options)
@@ -49,7 +52,7 @@ class LagrangianRelabel(Method):
         y = np.array(xs)
         if self.dual:
             y = np.hstack([y, np.array(lgs), np.array(lxs)])
-        nn = MLPRegressor(self.ctx.train)
+        nn = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn")
         h = nn.fit(x, y)
         self.models = {"nn": nn, **{f"alg1_{k}": v for k, v in alg1.models.items()}}
         costs, labels = np.array(costs), np.array(labels)

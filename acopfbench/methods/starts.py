@@ -45,7 +45,7 @@ class RegressionStart(Method):
     def fit(self, train: pd.DataFrame) -> dict:
         x = loads_matrix(train)
         y = np.hstack([col(train, "vm"), col(train, "va")])
-        nn = MLPRegressor(self.ctx.train)
+        nn = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn")
         h = nn.fit(x, y)
         self.models = {"nn": nn}
         self.training_info = {"n_train": int(len(x)), "val_loss": h.val_loss[h.best_epoch] if h.val_loss else np.nan,

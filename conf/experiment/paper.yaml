@@ -2,7 +2,11 @@
 # The paper's grid (section V): python -m acopfbench -m experiment=paper
 # 22-bus: local_frac in {0, .25, .5, .75, 1} x {lagrangian, baker2020}; 118-bus: {.5, .75, 1} x both;
 # 39-bus timing: lagrangian, lagrangian_relabel, random, flat (200 test loads of 2000 samples).
-# One Hydra sweep cannot express a union of grids, so each job is a point of `grid`.
+# A union of three Cartesian blocks, which Hydra's basic sweeper cannot express: the grid sweeper
+# (acopfbench/sweeper.py) makes each point of `grid` one job whose overrides are the point's own
+# values (case=118 method=lagrangian local_frac=0.75), so every job's .hydra/config.yaml is what it
+# ran. Select points with the grid's keys: -m experiment=paper case=118 (or grid_point=10,11).
+# One job alone: python -m acopfbench experiment=paper case=118 method=lagrangian local_frac=0.75
 grid:
   - {case: "22", method: lagrangian, local_frac: 0.0}
   - {case: "22", method: lagrangian, local_frac: 0.25}
@@ -26,5 +30,4 @@ grid:
   - {case: "39", method: flat, local_frac: 0.0}
 hydra:
   sweeper:
-    params:
-      grid_point: range(0,20)
+    _target_: acopfbench.sweeper.GridSweeper

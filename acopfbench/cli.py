@@ -1,0 +1,56 @@
+"""What the command-line entry points share: where the Hydra configs are, and how an entry point
+ends on a user-input error or a signal.
+
+The configs live in the repository's top-level ``conf/`` (the source); the wheel ships the same
+files as the package ``acopfbench.conf``.  :data:`CONFIG_PATH` is that folder in a source checkout
+(editable install, ``PYTHONPATH``) and ``pkg://acopfbench.conf`` in an installed package, so the
+Hydra entry points work from any working directory either way.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .errors import InputError
+
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+def config_path() -> str:
+    """The Hydra ``config_path`` of the entry points: ``<checkout>/conf`` when this package runs
+    from its source tree, else the packaged copy ``pkg://acopfbench.conf``."""
+    src = _ROOT / "conf"
+    if (_ROOT / "pyproject.toml").is_file() and (src / "config.yaml").is_file():
+        return str(src)
+    return "pkg://acopfbench.conf"
+
+
+CONFIG_PATH = config_path()
+
+EXIT_INPUT_ERROR = 2  # a user-input error (bad case file, setting, damaged cache): one line on stderr
+
+
+def exit_code_for_signal(signum: int) -> int:
+    """The shell's convention for a process ended by signal ``signum``: 128 + signum."""
+    return 128 + int(signum)
+
+
+def run_entry(fn, prog: str):
+    """Call the entry point ``fn()``; an :class:`~acopfbench.errors.InputError` that escapes it
+    ends the process with status 2 and one line ``<prog>: error: <message>`` on stderr, a signal
+    turned into :class:`~acopfbench.tracking.Interrupted` (or Ctrl-C) with 128 + signal number
+    after any sweep parent run still open in this process is ended as KILLED."""
+    from .tracking import Interrupted, close_open_sweep
+    try:
+        return fn()
+    except InputError as exc:
+        close_open_sweep("FAILED")
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT_ERROR) from None
+    except KeyboardInterrupt as exc:
+        import signal
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        close_open_sweep("KILLED")
+        print(f"{prog}: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+        raise SystemExit(exit_code_for_signal(signum)) from None
