@@ -118,7 +118,7 @@ def main(cfg: DictConfig):
 
     from .errors import InputError
     from .experiment import run
-    from .progress import metric_sink
+    from .progress import check_interrupt, metric_sink
     from .tracking import (Interrupted, Tracker, environment, flatten, install_signal_handlers, parent_run_id,
                            signal_received, standard_tags)
 
@@ -143,6 +143,7 @@ def main(cfg: DictConfig):
             tr.log_params({**{k: v for k, v in flatten(resolved).items() if not k.startswith("grid")},
                            **environment()})
             metrics = run(cfg, run_dir, progress=cfg.progress)
+            check_interrupt()  # a signal swallowed by the last solve
     except BaseException as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else signal_received()
         if isinstance(exc, KeyboardInterrupt) or signum is not None:

@@ -9,6 +9,10 @@ works.  A long step reports its progress through :class:`Progress`:
   when no bar is shown, one at least every :data:`INTERVAL_S` seconds in between (done/total,
   rate, ETA), written by a timer thread so that one slow item does not silence the log.
 
+SIGINT and SIGTERM, once :func:`install_signal_handlers` ran, raise :class:`Interrupted` (a
+KeyboardInterrupt) in the main thread, and again at the next :meth:`Progress.update` where a
+library swallowed it.
+
 Metrics produced during a run (training losses per epoch, the times of the stages) go to
 :func:`emit_metrics`; the tracker of the run registers itself with :func:`metric_sink` and sends
 them to MLflow as they come, each with its own timestamp and step.
@@ -25,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import sys
 import threading
 import time
@@ -53,6 +58,59 @@ def _duration(s: float) -> str:
     h, m = divmod(m, 60)
     return f"{h} h {m:02d} min"
 
+
+# ------------------------------------------------------------------------------------------------
+# interrupts
+# ------------------------------------------------------------------------------------------------
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM received: raised in the main thread by the handlers of
+    :func:`install_signal_handlers` (a KeyboardInterrupt, so that joblib and the like stop their
+    workers as they do for Ctrl-C)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+_SIGNAL_RECEIVED: list[int] = []
+
+
+def signal_received() -> int | None:
+    """The first SIGINT/SIGTERM received by this process since the handlers were installed."""
+    return _SIGNAL_RECEIVED[0] if _SIGNAL_RECEIVED else None
+
+
+def _on_signal(signum, frame):
+    first = not _SIGNAL_RECEIVED
+    _SIGNAL_RECEIVED.append(signum)
+    if first:
+        raise Interrupted(signum)
+    # a second signal while the first is being handled (the run being ended as KILLED): ignored,
+    # so that the record is completed; a third one ends the process at once
+    if len(_SIGNAL_RECEIVED) >= 3:
+        os._exit(128 + int(signum))
+
+
+def check_interrupt() -> None:
+    """Raise :class:`Interrupted` when a signal came: a signal can be swallowed where it arrived
+    (IPOPT, inside CasADi, turns the exception into a stopped solve), so long loops check here,
+    at every :meth:`Progress.update`."""
+    if _SIGNAL_RECEIVED:
+        raise Interrupted(_SIGNAL_RECEIVED[0])
+
+
+def install_signal_handlers() -> None:
+    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+
+
+# ------------------------------------------------------------------------------------------------
+# progress of long steps
+# ------------------------------------------------------------------------------------------------
 
 class Progress:
     """Progress of one step of ``total`` items (``unit``): a tqdm bar when ``bar`` is true (None:
@@ -99,6 +157,7 @@ class Progress:
             self.close()
 
     def update(self, n: int = 1, **postfix) -> None:
+        check_interrupt()
         with self._lock:
             self.done += int(n)
             if postfix:

@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .progress import Interrupted, install_signal_handlers, signal_received  # noqa: F401  (re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -95,43 +96,6 @@ def git_dirty() -> bool | None:
     checkout, e.g. an installed wheel)."""
     out = _git("status", "--porcelain", "--untracked-files=no")
     return None if out is None else bool(out)
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM received: raised in the main thread by the handlers of
-    :func:`install_signal_handlers` (a KeyboardInterrupt, so that joblib and the like stop their
-    workers as they do for Ctrl-C)."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = int(signum)
-
-
-_SIGNAL_RECEIVED: list[int] = []
-
-
-def signal_received() -> int | None:
-    """The first SIGINT/SIGTERM received by this process since the handlers were installed."""
-    return _SIGNAL_RECEIVED[0] if _SIGNAL_RECEIVED else None
-
-
-def _on_signal(signum, frame):
-    first = not _SIGNAL_RECEIVED
-    _SIGNAL_RECEIVED.append(signum)
-    if first:
-        raise Interrupted(signum)
-    # a second signal while the first is being handled (the run being ended as KILLED): ignored,
-    # so that the record is completed; a third one ends the process at once
-    if len(_SIGNAL_RECEIVED) >= 3:
-        os._exit(128 + int(signum))
-
-
-def install_signal_handlers() -> None:
-    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        return
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _on_signal)
 
 
 def flatten(d, prefix: str = "") -> dict:
@@ -200,10 +164,11 @@ class Tracker:
 
     def _connect(self, artifact_location):
         try:
-            # the store's creation and migration messages belong in the log, not on the console
+            from mlflow.tracking import MlflowClient
+            # the store's creation and migration messages are not the run's news (set after mlflow's
+            # import, which configures its loggers afresh)
             logging.getLogger("alembic").setLevel(logging.WARNING)
             logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
-            from mlflow.tracking import MlflowClient
             if self.uri.startswith(("http://", "https://")):
                 import requests  # one quick probe instead of MLflow's minutes of HTTP retries
                 requests.get(self.uri.rstrip("/") + "/health", timeout=5).raise_for_status()

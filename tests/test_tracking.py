@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -334,3 +335,94 @@ def test_single_run_failure_exits_nonzero(tmp_path_factory, tmp_path):
     _, runs = all_runs(uri)
     assert [r.info.status for r in runs] == ["FAILED"]
     assert (tmp_path / "run" / "error.txt").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# interrupted runs: SIGINT (Ctrl-C) and SIGTERM (a scheduler) end the MLflow run as KILLED
+# ------------------------------------------------------------------------------------------------
+
+def _wait_for_running(uri: str, proc, n: int = 1, timeout: float = 180.0):
+    """Poll the store until ``n`` runs are RUNNING (the process is in its run); their ids."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout:
+        assert proc.poll() is None, f"the run ended before it was interrupted: {proc.communicate()}"
+        try:
+            client = MlflowClient(tracking_uri=uri)
+            exp = client.get_experiment_by_name("acopfbench")
+            if exp is not None:
+                running = [r for r in client.search_runs([exp.experiment_id]) if r.info.status == "RUNNING"]
+                if len(running) >= n:
+                    return [r.info.run_id for r in running]
+        except Exception:  # the store is being created
+            pass
+        time.sleep(0.5)
+    proc.kill()
+    raise AssertionError(f"no RUNNING run in {uri} after {timeout} s")
+
+
+def _interrupt(tmp_path: Path, args: list[str], sig: int, n_running: int = 1):
+    uri = sqlite_uri(tmp_path / "mlflow.db")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    # a fresh dataset cache: the run is still labelling (or training) when the signal comes
+    proc = subprocess.Popen([sys.executable, "-m", "acopfbench", *args, "case=22", "data.n_samples=400",
+                             f"data.cache_dir={tmp_path / 'datasets'}", f"tracking.uri={uri}"],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ids = _wait_for_running(uri, proc, n_running)
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    client, runs = all_runs(uri)
+    return proc.returncode, out, err, client, {r.info.run_id: r for r in runs}, ids
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_ends_a_single_run_as_killed(tmp_path, sig):
+    rc, out, err, client, runs, ids = _interrupt(tmp_path, [f"hydra.run.dir={tmp_path / 'run'}"], sig)
+    assert rc == 128 + sig, err[-3000:]
+    assert len(runs) == 1
+    run = runs[ids[0]]
+    assert run.info.status == "KILLED", err[-3000:]
+    assert run.info.end_time is not None and run.info.end_time >= run.info.start_time
+    assert run.data.tags["acopfbench.interrupted"] == signal.Signals(sig).name
+    # what was finished is kept in the run directory and logged as artifacts
+    note = (tmp_path / "run" / "interrupted.txt").read_text()
+    assert note.startswith(f"interrupted by {signal.Signals(sig).name}")
+    assert (tmp_path / "run" / "config.yaml").exists()
+    arts = {a.path for a in client.list_artifacts(run.info.run_id)}
+    assert {"interrupted.txt", "config.yaml"} <= arts
+    assert f"interrupted by {signal.Signals(sig).name}" in err
+    assert "Traceback" not in err
+
+
+def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path):
+    sweep = tmp_path / "sweep"
+    rc, out, err, client, runs, ids = _interrupt(tmp_path, ["-m", "seed=0,1", f"hydra.sweep.dir={sweep}"],
+                                                 signal.SIGTERM, n_running=2)
+    assert rc == 128 + signal.SIGTERM, err[-3000:]
+    parent = next(r for r in runs.values() if r.data.tags.get("acopfbench.kind") == "sweep")
+    assert parent.info.status == "KILLED", err[-3000:]
+    children = [r for r in runs.values() if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
+    assert [r.info.status for r in children] == ["KILLED"]  # the second job never started
+    # the summary of the sweep says what happened to each job
+    summary = pd.read_csv(sweep / tracking.SUMMARY_FILE)
+    assert list(summary.status) == ["KILLED"]
+    assert tracking.SUMMARY_FILE in {a.path for a in client.list_artifacts(parent.info.run_id)}
+
+
+# ------------------------------------------------------------------------------------------------
+# a user-input error ends a single run with status 2 and one line
+# ------------------------------------------------------------------------------------------------
+
+def test_input_error_in_a_single_run_exits_2_with_one_line(tmp_path_factory, tmp_path):
+    uri = sqlite_uri(tmp_path / "mlflow.db")
+    out = cli(["-m", "acopfbench", "case=nope.m", f"hydra.run.dir={tmp_path / 'run'}",
+               f"data.cache_dir={shared_cache(tmp_path_factory)}", f"tracking.uri={uri}"], cwd=tmp_path)
+    assert out.returncode == 2, out.stderr[-3000:]
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert "nope.m" in lines[0] and "does not exist" in lines[0] and "FAILED" in lines[0]
+    assert "Traceback" not in out.stderr
+    _, runs = all_runs(uri)
+    assert [r.info.status for r in runs] == ["FAILED"]
+    assert runs[0].info.run_name == "nope-lagrangian-lf0.00-s0"  # a path case is named by its file
+    assert "UnknownCaseError" in (tmp_path / "run" / "error.txt").read_text()
