@@ -16,12 +16,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
+from .cli import CONFIG_PATH  # noqa: E402
 from .config import register  # noqa: E402
 
 register()
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
     import json
 

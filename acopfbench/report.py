@@ -359,7 +359,9 @@ def main() -> None:
     from .config import register
     register()
 
-    @hydra.main(version_base="1.3", config_path="../conf", config_name="report")
+    from .cli import CONFIG_PATH
+
+    @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="report")
     def _main(cfg: DictConfig):
         res = generate(cfg.tracking.uri, cfg.report.experiment, cfg.report.out_dir, cfg.report.sweep)
         print(f"[acopfbench.report] {res['runs']} runs -> {res['report']} ({len(res['figures'])} figures)")

@@ -21,6 +21,7 @@ from typing import Any, List, Optional
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.plugins.sweeper import Sweeper
 from omegaconf import OmegaConf
 
 from .errors import ConfigError
@@ -74,7 +75,16 @@ class GridSweeper(BasicSweeper):
     """Hydra's basic sweeper, plus the grid of ``grid`` (see the module's docstring)."""
 
     def __init__(self, max_batch_size: Optional[int] = None, params: Optional[dict] = None) -> None:
-        super().__init__(max_batch_size=max_batch_size, params=params)
+        # BasicSweeper.__init__ calls super(BasicSweeper, self), which fails when Hydra's plugin
+        # scan has re-imported that module (a second BasicSweeper class): set its fields here
+        Sweeper.__init__(self)
+        self.overrides = None
+        self.batch_index = 0
+        self.max_batch_size = max_batch_size
+        self.params = params or {}
+        self.hydra_context = None
+        self.config = None
+        self.launcher = None
 
     def sweep(self, arguments: List[str]) -> Any:
         grid = OmegaConf.to_container(self.config.get("grid") or [], resolve=True)
@@ -93,7 +103,8 @@ class GridSweeper(BasicSweeper):
                 rest.append(arg)
         points = select_points(grid, filters)
         if not points:
-            raise ConfigError(f"no point of the grid matches {' '.join(f'{k}={v}' for k, v in filters.items())}; "
+            asked = " ".join(f"{k}={','.join(v)}" for k, v in filters.items())
+            raise ConfigError(f"no point of the grid matches {asked}; "
                               f"the grid has {len(grid)} points over {', '.join(sorted(keys - {GRID_INDEX_KEY}))}")
         # the other overrides (and hydra.sweeper.params) as the basic sweeper would cross them
         others = self.split_arguments(parser.parse_overrides(self._parse_config() + rest), None)[0] or [[]]

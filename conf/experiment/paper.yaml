@@ -30,4 +30,4 @@ grid:
   - {case: "39", method: flat, local_frac: 0.0}
 hydra:
   sweeper:
-    _target_: acopfbench.sweeper.GridSweeper
+    _target_: hydra_plugins.acopfbench_sweeper.GridSweeper   # acopfbench/sweeper.py
