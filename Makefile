@@ -4,12 +4,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv run test test-all clean
+.PHONY: venv run test test-all check-wheel clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	# torch pinned: on a CPU machine this takes the CPU wheel (an open range pulls a CUDA build)
+	# torch chosen first: on a CPU machine this takes the CPU wheel (pyproject's open range alone
+	# would pull a CUDA build of several GB)
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
@@ -25,5 +26,9 @@ test: $(STAMP)
 test-all: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
+# the wheel installed into a fresh venv outside the clone, its entry points run elsewhere (CI runs it)
+check-wheel:
+	bash .ci/check-wheel
+
 clean:
-	rm -rf $(VENV) runs/* outputs multirun
+	rm -rf $(VENV) runs/* outputs multirun build
