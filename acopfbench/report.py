@@ -31,6 +31,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import logging  # noqa: E402
 
 logging.getLogger("matplotlib").setLevel(logging.WARNING)
+log = logging.getLogger(__name__)
 
 CASE_NAMES = {"22": "case22loop", "39": "case39", "118": "case118mod"}
 
@@ -334,7 +335,38 @@ def write_report(runs: pd.DataFrame, out: Path, figures: list[str], geometry: di
     return p
 
 
-def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None = None) -> dict:
+def sweep_parents(uri: str, experiment: str, sweep: str | None) -> list[str]:
+    """The parent run ids that ``sweep`` (ids, id prefixes or run names, comma-separated) names."""
+    if not sweep:
+        return []
+    from mlflow.tracking import MlflowClient
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return []
+    runs = client.search_runs([exp.experiment_id], "tags.`acopfbench.kind` = 'sweep'", max_results=50000)
+    wants = [w.strip() for w in str(sweep).split(",")]
+    return [r.info.run_id for r in runs if any(r.info.run_id.startswith(w) or r.info.run_name == w for w in wants)]
+
+
+def log_to_sweeps(uri: str, experiment: str, sweep: str | None, out: Path) -> list[str]:
+    """Log the report's figures, tables and REPORT.md to the parent run of each sweep it covers
+    (artifact folder ``report/``); returns those run ids."""
+    from .tracking import Tracker
+    ids = sweep_parents(uri, experiment, sweep)
+    for rid in ids:
+        t = Tracker(True, uri, experiment)
+        t.run_id = rid
+        t.log_artifacts_to(out, "report")
+    if ids:
+        log.info("report logged to the sweep parent run(s) %s", ", ".join(ids))
+    return ids
+
+
+def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None = None,
+             log_to_parent: bool = True) -> dict:
+    """Figures, CSVs and REPORT.md in ``out_dir`` from the tracked runs (only those of ``sweep``
+    when given; the report is then also logged to the sweep's parent run)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(uri, experiment, sweep)
@@ -349,7 +381,10 @@ def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None =
     notes_file = out / "NOTES.md"
     notes = notes_file.read_text() if notes_file.exists() else ""
     rep = write_report(runs, out, figures, geometry, notes)
-    return {"runs": int(len(runs)), "figures": [f for f in figures if f.endswith(".png")], "report": str(rep)}
+    logged = log_to_sweeps(uri, experiment, sweep, out) if log_to_parent else []
+    log.info("report: %d runs -> %s", len(runs), rep)
+    return {"runs": int(len(runs)), "figures": [f for f in figures if f.endswith(".png")], "report": str(rep),
+            "logged_to": logged}
 
 
 def main() -> None:
@@ -366,7 +401,8 @@ def main() -> None:
         res = generate(cfg.tracking.uri, cfg.report.experiment, cfg.report.out_dir, cfg.report.sweep)
         print(f"[acopfbench.report] {res['runs']} runs -> {res['report']} ({len(res['figures'])} figures)")
 
-    _main()
+    from .cli import run_entry
+    run_entry(_main, "acopfbench-report")
 
 
 if __name__ == "__main__":

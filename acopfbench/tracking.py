@@ -274,6 +274,14 @@ class Tracker:
             except Exception as exc:
                 self._off(exc)
 
+    def log_artifacts_to(self, path: str | Path, artifact_path: str) -> None:
+        """The files under ``path`` as artifacts in the folder ``artifact_path`` of the run."""
+        if self.enabled and self.run_id:
+            try:
+                _retry(self.client.log_artifacts, self.run_id, str(path), artifact_path)
+            except Exception as exc:
+                self._off(exc)
+
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
         if self.enabled and self.run_id:
             try:

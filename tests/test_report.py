@@ -196,3 +196,15 @@ def test_report_cli_rejects_a_typo(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert res.returncode != 0 and "report.outdir" in res.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_report_of_a_sweep_is_logged_to_its_parent_run(generated, tmp_path):
+    from mlflow.tracking import MlflowClient
+    _, _, uri, sweep = generated
+    parent = (sweep / "mlflow_parent_run_id").read_text().strip()
+    res = generate(uri, "acopfbench", tmp_path / "logged", sweep=parent)
+    assert res["logged_to"] == [parent]
+    arts = {a.path for a in MlflowClient(tracking_uri=uri).list_artifacts(parent, "report")}
+    for name in ("REPORT.md", "fig_22bus_cost_ratio.png", "fig_22bus_cost_ratio.csv", "fig_2bus_geometry.pdf"):
+        assert f"report/{name}" in arts
+    assert generate(uri, "acopfbench", tmp_path / "all")["logged_to"] == []  # no sweep named: no parent
