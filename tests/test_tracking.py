@@ -426,3 +426,68 @@ def test_input_error_in_a_single_run_exits_2_with_one_line(tmp_path_factory, tmp
     assert [r.info.status for r in runs] == ["FAILED"]
     assert runs[0].info.run_name == "nope-lagrangian-lf0.00-s0"  # a path case is named by its file
     assert "UnknownCaseError" in (tmp_path / "run" / "error.txt").read_text()
+
+
+# ------------------------------------------------------------------------------------------------
+# run records that follow MLflow's conventions
+# ------------------------------------------------------------------------------------------------
+
+def test_sweep_runs_carry_mlflows_standard_tags_and_the_environment(four_job_sweep):
+    _, uri, _ = four_job_sweep
+    client, runs = all_runs(uri)
+    exp = client.get_experiment_by_name("acopfbench")
+    assert exp.tags["mlflow.experimentKind"] == "custom_model_development"  # the classic training view
+    commit = tracking.git_commit()
+    for r in runs:
+        t, p = r.data.tags, r.data.params
+        assert t["mlflow.user"] and t["mlflow.source.name"] == "acopfbench" and t["mlflow.source.type"] == "LOCAL"
+        if commit != "unknown":  # a source checkout (not an installed wheel)
+            assert t["mlflow.source.git.commit"] == commit
+            assert t["acopfbench.git_dirty"] in ("true", "false")
+        for key in ("env.python", "env.numpy", "env.torch", "env.casadi", "env.ipopt", "env.linear_solver",
+                    "env.cpu", "env.cpu_count", "env.OMP_NUM_THREADS"):
+            assert p.get(key), (key, r.info.run_name)
+        assert int(p["env.cpu_count"]) == os.cpu_count()
+        assert p["env.linear_solver"].startswith("MUMPS")
+        assert p["env.ipopt"].count(".") == 2  # e.g. 3.14.19
+
+
+def test_training_curves_and_stage_times_are_logged_as_produced(four_job_sweep):
+    sweep, uri, _ = four_job_sweep
+    client, runs = all_runs(uri)
+    run = next(r for r in runs if r.data.params.get("method") == "lagrangian")
+    curves = pd.read_csv(Path(run.data.tags["run_dir"]) / "curves.csv")
+    for model in ("nn1", "nn2"):
+        hist = sorted(client.get_metric_history(run.info.run_id, f"curve.{model}.train_loss"), key=lambda m: m.step)
+        on_disk = curves[curves.model == model].sort_values("epoch")
+        assert [m.step for m in hist] == list(on_disk.epoch)  # one point per epoch, exactly once
+        assert [m.value for m in hist] == pytest.approx(list(on_disk.train_loss), rel=1e-12)
+        # sent during training (each epoch its own timestamp), not all at the end of the run
+        assert hist[-1].timestamp - hist[0].timestamp > 0
+        assert hist[-1].timestamp < run.info.end_time - 100
+    for stage in ("dataset", "discovery", "train", "evaluate"):
+        key = f"time.{stage}_s"
+        if stage == "discovery" and key not in run.data.metrics:
+            continue  # the dataset came from the cache: no discovery in this run
+        assert run.data.metrics[key] >= 0.0, key
+
+
+def test_sweep_summary_table_is_printed_and_written(four_job_sweep):
+    sweep, _, _ = four_job_sweep
+    summary = pd.read_csv(sweep / tracking.SUMMARY_FILE)
+    assert list(summary.columns[:9]) == ["job", "case", "method", "local_frac", "seed", "cost_ratio_mean",
+                                         "global_rate", "ipopt_time_median_s", "status"]
+    assert list(summary.job) == [0, 1, 2, 3] and set(summary.status) == {"FINISHED"}
+    on_disk = {j: json.loads((sweep / str(j) / "metrics.json").read_text()) for j in summary.job}
+    for r in summary.itertuples():
+        assert r.cost_ratio_mean == pytest.approx(on_disk[r.job]["cost_ratio_mean"], rel=1e-12)
+    stdout = (sweep.parent / "stdout.txt").read_text()
+    assert "4 of 4 jobs finished" in stdout and "cost_ratio_mean" in stdout
+
+
+def test_job_log_tells_the_runs_story(four_job_sweep):
+    sweep, _, _ = four_job_sweep
+    text = (sweep / "0" / "acopfbench.log").read_text()
+    for words in ("network case22loop", "dataset case22loop", "train nn1", "epochs", "evaluate lagrangian",
+                  "metrics:"):
+        assert words in text, words
