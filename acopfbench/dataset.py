@@ -548,6 +548,7 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
             f"discovery tried {info.get('starts')} starts, {info.get('converged')} converged), so local_frac > 0 "
             f"cannot be served: run with local_frac=0, or search more starts (data.discovery.*)")
 
+    log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(todo), n_shards, root)
     if todo:
         _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress)
     try:
@@ -567,10 +568,10 @@ def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address
     from joblib import Parallel, delayed, parallel_config
 
     os.environ["OMP_NUM_THREADS"] = "1"
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load")
+    from .progress import Progress
+
+    bar = Progress(len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load", logger=log,
+                   bar=progress)
     cfg = {"backend": backend, "n_jobs": n_jobs}
     client = None
     if backend == "dask":
@@ -581,11 +582,9 @@ def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address
         with parallel_config(**cfg):
             jobs = (delayed(_process_shard)(spec, branches, k, str(root)) for k in todo)
             for _, n, _ in Parallel(return_as="generator_unordered")(jobs):
-                if bar is not None:
-                    bar.update(n)
+                bar.update(n)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
         if client is not None:
             client.close()
 
