@@ -19,6 +19,10 @@ import pytest
 BASELINE = Path(__file__).with_name("regression_baseline.json")
 CONF = Path(__file__).resolve().parent.parent / "conf"
 POINTS = [("lagrangian", 0.0), ("lagrangian", 1.0), ("baker2020", 0.0), ("baker2020", 1.0)]
+#: the baseline's Baker numbers were measured with the paper's output mapping (sigmoid onto the
+#: variables' bounds); the default became ``labels`` later (fair on unbounded generators), so the
+#: regression pins the mapping it measured
+METHOD_OVERRIDES = {"baker2020": ["method.output_map=bounds"]}
 
 
 def compose(method: str, local_frac: float, tmp: Path):
@@ -30,7 +34,8 @@ def compose(method: str, local_frac: float, tmp: Path):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return hcompose("config", overrides=[
             "experiment=ci", f"method={method}", f"local_frac={local_frac}", "tracking.enabled=false",
-            f"data.cache_dir={tmp / 'datasets'}", "parallel.n_jobs=1", "progress=false"])
+            f"data.cache_dir={tmp / 'datasets'}", "parallel.n_jobs=1", "progress=false",
+            *METHOD_OVERRIDES.get(method, [])])
 
 
 def run_point(method: str, local_frac: float, tmp: Path) -> dict:

@@ -6,6 +6,8 @@
 # (acopfbench/sweeper.py) makes each point of `grid` one job whose overrides are the point's own
 # values (case=118 method=lagrangian local_frac=0.75), so every job's .hydra/config.yaml is what it
 # ran. Select points with the grid's keys: -m experiment=paper case=118 (or grid_point=10,11).
+# Baker's points use the paper's output mapping (method.output_map=bounds), as the committed
+# reports/ were made; the default mapping (labels) is the fair one for unbounded generators.
 # One job alone: python -m acopfbench experiment=paper case=118 method=lagrangian local_frac=0.75
 grid:
   - {case: "22", method: lagrangian, local_frac: 0.0}
@@ -13,17 +15,17 @@ grid:
   - {case: "22", method: lagrangian, local_frac: 0.5}
   - {case: "22", method: lagrangian, local_frac: 0.75}
   - {case: "22", method: lagrangian, local_frac: 1.0}
-  - {case: "22", method: baker2020, local_frac: 0.0}
-  - {case: "22", method: baker2020, local_frac: 0.25}
-  - {case: "22", method: baker2020, local_frac: 0.5}
-  - {case: "22", method: baker2020, local_frac: 0.75}
-  - {case: "22", method: baker2020, local_frac: 1.0}
+  - {case: "22", method: baker2020, local_frac: 0.0, method.output_map: bounds}
+  - {case: "22", method: baker2020, local_frac: 0.25, method.output_map: bounds}
+  - {case: "22", method: baker2020, local_frac: 0.5, method.output_map: bounds}
+  - {case: "22", method: baker2020, local_frac: 0.75, method.output_map: bounds}
+  - {case: "22", method: baker2020, local_frac: 1.0, method.output_map: bounds}
   - {case: "118", method: lagrangian, local_frac: 0.5}
   - {case: "118", method: lagrangian, local_frac: 0.75}
   - {case: "118", method: lagrangian, local_frac: 1.0}
-  - {case: "118", method: baker2020, local_frac: 0.5}
-  - {case: "118", method: baker2020, local_frac: 0.75}
-  - {case: "118", method: baker2020, local_frac: 1.0}
+  - {case: "118", method: baker2020, local_frac: 0.5, method.output_map: bounds}
+  - {case: "118", method: baker2020, local_frac: 0.75, method.output_map: bounds}
+  - {case: "118", method: baker2020, local_frac: 1.0, method.output_map: bounds}
   - {case: "39", method: lagrangian, local_frac: 0.0}
   - {case: "39", method: lagrangian_relabel, local_frac: 0.0}
   - {case: "39", method: random, local_frac: 0.0}
