@@ -12,7 +12,9 @@ $(STAMP): pyproject.toml
 	# torch chosen first: on a CPU machine this takes the CPU wheel (pyproject's open range alone
 	# would pull a CUDA build of several GB)
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	# compat: the source tree on sys.path, so that Hydra's plugin scan finds hydra_plugins/ (the
+	# default editable finder hides it from pkgutil and `-m experiment=paper` fails)
+	$(BIN)/python -m pip install --quiet -e ".[test]" --config-settings editable_mode=compat
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -69,8 +69,7 @@ NEAR_START_OPTIONS: dict = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1
 #: Standard deviations of the random Gaussian start (:func:`random_start`).
 RANDOM_START_SIGMA: dict = {"va": 0.2, "vm": 0.05, "pg_frac": 0.25, "qg_frac": 0.25}
 
-#: Largest constraint or bound violation (p.u.) a result may have and still count as a solution.
-FEASIBILITY_TOL = 1e-5
+from .tolerances import FEASIBILITY_TOL  # noqa: E402,F401  (re-exported)
 
 _SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 

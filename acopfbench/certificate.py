@@ -104,7 +104,7 @@ from .network import Network
 from .relaxation import bus_pairs, check_convex_cost, pair_angle_limits, voltage_product_bounds
 
 #: ``gap <= CERTIFIED_GAP`` certifies a label as globally optimal (the dataset's threshold).
-CERTIFIED_GAP = 1e-4
+from .tolerances import CERTIFIED_GAP  # noqa: E402,F401  (re-exported)
 
 #: Version of the relaxations and of the proof; part of :meth:`ConicRelaxation.settings` (a dataset
 #: key should include it so that a change relabels the certificates).

@@ -63,7 +63,7 @@ log = logging.getLogger(__name__)
 
 #: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
 SCHEMA_VERSION = 2
-CERTIFIED_GAP = 1e-4
+from .tolerances import CERTIFIED_GAP  # noqa: E402  (re-exported)
 
 #: Per-case defaults of the paper: +-1 % for the 22-bus, +-0.5 % for the 118-bus network.
 DEFAULT_VARIATION = {"case22loop": 0.01, "case118mod": 0.005, "case39": 0.01}

@@ -36,11 +36,10 @@ import numpy as np
 from .acopf import ACOPF, SolveResult, Start, flat_start
 from .network import Network
 from .progress import Progress, emit_metrics
+from .tolerances import SAME_POINT_OBJ_RTOL as OBJ_RTOL
+from .tolerances import SAME_POINT_V_ATOL as V_ATOL
 
 log = logging.getLogger(__name__)
-
-OBJ_RTOL = 1e-6
-V_ATOL = 1e-3
 
 
 @dataclass

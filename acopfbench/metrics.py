@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-GLOBAL_RTOL = 1e-4
+from .tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL  # noqa: F401  (GLOBAL_RTOL re-exported)
 
 
 def _f(x) -> float:
@@ -81,7 +81,7 @@ def compute(df: pd.DataFrame, uses_ipopt: bool = True) -> dict:
         mv = df["max_violation"].to_numpy(float)
         m["max_violation"] = _f(np.max(mv)) if n else np.nan
         m["max_violation_median"] = _f(np.median(mv[conv])) if conv.any() else np.nan
-        m["feasible_rate"] = float(np.mean(conv & (mv <= 1e-4)))
+        m["feasible_rate"] = float(np.mean(conv & (mv <= PF_FEASIBILITY_TOL)))
         for k in ("ipopt_iter_median", "ipopt_time_median_s", "ipopt_time_mean_s", "speedup_vs_random_mean",
                   "speedup_vs_flat_median", "iter_ratio_vs_flat_median"):
             m[k] = np.nan

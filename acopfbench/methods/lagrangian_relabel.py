@@ -20,6 +20,7 @@ import pandas as pd
 from ..acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from ..models import MLPRegressor
 from ..progress import Progress
+from ..tolerances import IMPROVEMENT_RTOL
 from .base import Method, Prediction, loads_matrix
 from .lagrangian import LagrangianMethod
 
@@ -59,7 +60,7 @@ class LagrangianRelabel(Method):
         self.training_info = {
             **{f"alg1_{k}": v for k, v in info1.items() if k != "curves"},
             "n_relabelled": int(len(keep)), "n_train": int(len(train)),
-            "relabel_improved": int(np.sum(costs < labels * (1 - 1e-6))),
+            "relabel_improved": int(np.sum(costs < labels * (1 - IMPROVEMENT_RTOL))),
             "relabel_cost_ratio_mean": float(np.mean(costs / labels)) if len(keep) else np.nan,
             "val_loss": h.val_loss[h.best_epoch] if h.val_loss else np.nan,
             "curves": {"nn": h, **{f"alg1_{k}": v for k, v in info1["curves"].items()}},

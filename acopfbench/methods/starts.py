@@ -10,6 +10,7 @@ import pandas as pd
 
 from ..acopf import flat_start, primal_start, warm_start
 from ..models import MLPRegressor
+from ..tolerances import IMPROVEMENT_RTOL
 from .base import Method, Prediction, col, loads_matrix
 
 
@@ -105,7 +106,7 @@ class IterativeMethod(Method):
         nlp = self.ctx.acopf
         lag = self.ctx.lagrangian(self.params.get("variant", "faithful"))
         opts = self.ctx.ipopt_options
-        rtol = float(self.params.get("rtol", 1e-6))
+        rtol = float(self.params.get("rtol", IMPROVEMENT_RTOL))
         best = nlp.solve(row.pd, row.qd, start="flat", options=opts)
         t, it, rounds = best.solve_time_s, best.iterations, 0
         if not best.success:
