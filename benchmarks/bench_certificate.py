@@ -31,8 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-CASES = ["22", "39", "118", "/work/shared/cases/pglib/pglib_opf_case5_pjm.m",
-         "/work/shared/cases/pglib/pglib_opf_case30_ieee.m", "/work/shared/cases/pglib/pglib_opf_case118_ieee.m"]
+PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"
+CASES = ["22", "39", "118", *(str(PGLIB / f"pglib_opf_{c}.m") for c in ("case5_pjm", "case30_ieee", "case118_ieee"))]
 KINDS = ["soc_ipopt", "soc", "sdp"]
 
 

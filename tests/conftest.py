@@ -1,7 +1,9 @@
 """Shared test data locations and the PYPOWER reference solver (a test-only second ACOPF solver).
 
-The case files live outside the repository (``$ACOPFBENCH_CASES``, default ``/work/shared/cases``);
-tests that need them are skipped, with that reason, where the folder is absent.
+The case files live outside the repository: ``$ACOPFBENCH_CASES``, default ``../shared/cases``
+relative to the repository root.  This is the only place tests look for them; a test that needs
+one is skipped, with the path in the reason, where it is absent (:func:`shared_case`,
+:data:`requires_cases`).
 """
 
 from __future__ import annotations
@@ -14,13 +16,22 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-CASES_DIR = Path(os.environ.get("ACOPFBENCH_CASES", "/work/shared/cases"))
+REPO = Path(__file__).resolve().parents[1]
+CASES_DIR = Path(os.environ.get("ACOPFBENCH_CASES", REPO.parent / "shared" / "cases"))
 BUKHSH = CASES_DIR / "bukhsh"
 BASE_MATPOWER = BUKHSH / "base_matpower"
 PGLIB = CASES_DIR / "pglib"
 MIPS_S = BUKHSH / "reference_solutions" / "aoustry_mips" / "S"
 
 requires_cases = pytest.mark.skipif(not BUKHSH.is_dir(), reason=f"case files not found under {CASES_DIR}")
+
+
+def shared_case(rel: str | Path) -> Path:
+    """The shared case file ``CASES_DIR / rel``; skips the calling test where it is absent."""
+    path = CASES_DIR / rel
+    if not path.is_file():
+        pytest.skip(f"shared case file {path} not found (set $ACOPFBENCH_CASES)")
+    return path
 
 
 def case_files(folder: Path) -> list[Path]:

@@ -1,6 +1,6 @@
 """Tests of acopfbench/methods/baker2020.py: the output maps of the Baker (2020) baseline.
 
-The reference is the ACOPF itself: on /work/shared/cases/bukhsh/case30loopmod.m (Pmax 300000 MW on
+The reference is the ACOPF itself: on ``$ACOPFBENCH_CASES/bukhsh/case30loopmod.m`` (Pmax 300000 MW on
 every generator, dispatch about 95 MW) the paper's map onto [Pmin, Pmax] cannot resolve the
 set-points, the map onto the labels' range can.  The end-to-end runs through the Hydra configs are
 in tests/test_methods.py (22-bus) and the Must-show commands of the report (case30loopmod)."""
@@ -23,7 +23,9 @@ from acopfbench.methods import Context, get_method
 from acopfbench.methods.baker2020 import LABEL_MARGIN, MIN_MARGIN, OUTPUT_MAPS, output_interval
 from acopfbench.models import TrainConfig
 
-CASE30LOOPMOD = Path("/work/shared/cases/bukhsh/case30loopmod.m")
+from .conftest import CASES_DIR  # noqa: E402
+
+CASE30LOOPMOD = CASES_DIR / "bukhsh" / "case30loopmod.m"
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 

@@ -1,7 +1,7 @@
 """Tests of acopfbench/certificate.py: rigorous SOC and SDP lower bounds proved from Clarabel's dual.
 
 References: PGLib-OPF v23.07 BASELINE table (AC objective and SOC gap of PowerModels'
-SOCWRPowerModel), the certified optima of /work/shared/cases/bukhsh/KNOWN_OPTIMA.md, the IPOPT
+SOCWRPowerModel), the certified optima of ``$ACOPFBENCH_CASES/bukhsh/KNOWN_OPTIMA.md``, the IPOPT
 bound of acopfbench.relaxation (a second solver of the same SOC relaxation), and an independent
 evaluation of the proof in rational arithmetic.
 """
@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +24,7 @@ from acopfbench.errors import CertificateError, InputError
 from acopfbench.network import read_network
 from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
 
-SHARED = Path("/work/shared/cases")
+from .conftest import shared_case
 
 #: PGLib v23.07 BASELINE: case -> (AC objective $/h, SOC gap %), PowerModels + Ipopt.
 PGLIB_BASELINE = {
@@ -36,10 +35,7 @@ PGLIB_BASELINE = {
 
 
 def _shared(rel: str):
-    path = SHARED / rel
-    if not path.is_file():
-        pytest.skip(f"{path} not available")
-    return read_network(path)
+    return read_network(shared_case(rel))
 
 
 @pytest.fixture(scope="module")

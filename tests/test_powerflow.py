@@ -17,13 +17,15 @@ from acopfbench.acopf import ACOPF
 from acopfbench.network import read_network
 from acopfbench.powerflow import PowerFlow, bus_types, dsbus_dv, solve_power_flow, split_reactive
 
-CASES = Path("/work/shared/cases")
+from .conftest import CASES_DIR as CASES
+from .conftest import shared_case
+
 BASE = CASES / "bukhsh" / "base_matpower"
 
 
 @functools.lru_cache(maxsize=None)
 def _net(path: str):
-    return read_network(path)
+    return read_network(shared_case(Path(path).relative_to(CASES)))
 
 
 @functools.lru_cache(maxsize=None)

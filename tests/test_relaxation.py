@@ -2,13 +2,12 @@
 
 References: PGLib-OPF v23.07 BASELINE table (AC objective and SOC gap of PowerModels'
 SOCWRPowerModel), and the certified global optima of Bukhsh et al.'s networks
-(/work/shared/cases/bukhsh/KNOWN_OPTIMA.md).
+(``$ACOPFBENCH_CASES/bukhsh/KNOWN_OPTIMA.md``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,8 @@ from acopfbench.formulation import ACModel
 from acopfbench.network import read_network
 from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
 
-SHARED = Path("/work/shared/cases")
+from .conftest import CASES_DIR as SHARED
+from .conftest import shared_case
 
 #: PGLib v23.07 BASELINE: case -> (AC objective $/h, SOC gap %), PowerModels + Ipopt.
 PGLIB_BASELINE = {
@@ -30,10 +30,7 @@ PGLIB_BASELINE = {
 
 
 def _shared(rel: str):
-    path = SHARED / rel
-    if not path.is_file():
-        pytest.skip(f"{path} not available")
-    return read_network(path)
+    return read_network(shared_case(rel))
 
 
 @pytest.mark.parametrize("case", sorted(PGLIB_BASELINE))
