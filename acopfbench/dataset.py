@@ -1,6 +1,12 @@
 """Labelled multi-solution datasets: every local optimum per sampled load, certified global labels.
 
-Pipeline for one network (:func:`build_dataset`):
+This module is the build driver (:func:`build_dataset`) and the dataset it returns
+(:class:`LabelledDataset`); the other concepts have modules of their own, whose public names are
+re-exported here: what defines a dataset and its cache key (:mod:`acopfbench.dataspec`), the
+labelling (:mod:`acopfbench.labelling`), the storage (:mod:`acopfbench.store`) and the training
+sets (:mod:`acopfbench.trainset`).
+
+Pipeline for one network:
 
 1. **Branches at nominal load**: :func:`acopfbench.discovery.discover` finds the distinct local
    optima at the nominal load; each is a solution *branch*, numbered by increasing cost.
@@ -38,7 +44,6 @@ Pipeline for one network (:func:`build_dataset`):
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -51,296 +56,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import __version__
-from .acopf import (ACOPF, DEFAULT_IPOPT_OPTIONS, WARM_START_OPTIONS, SolveResult, primal_start,
-                    warm_start)
-from .discovery import OBJ_RTOL, discover, same_point
-from .errors import CacheIntegrityError, ConfigError, DatasetError
-from .network import Network
+from .dataspec import DatasetSpec
+from .discovery import DiscoverySettings, discover
+from .errors import CacheIntegrityError, DatasetError
+from .labelling import Branch, label_samples, lagrangian_targets, landed_on, sample_loads, spec_acopf
 from .store import DatasetStore
+from .tolerances import CERTIFIED_GAP
+from .trainset import TrainingSet, check_split, training_set
+
+__all__ = ["Branch", "CERTIFIED_GAP", "DatasetSpec", "DatasetStore", "LabelledDataset", "TrainingSet",
+           "build_dataset", "check_split", "label_samples", "lagrangian_targets", "landed_on",
+           "nominal_branches", "repair_command", "sample_loads", "training_set"]
 
 log = logging.getLogger(__name__)
-
-#: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
-SCHEMA_VERSION = 2
-from .tolerances import CERTIFIED_GAP  # noqa: E402  (re-exported)
-
-#: Per-case defaults of the paper: +-1 % for the 22-bus, +-0.5 % for the 118-bus network.
-DEFAULT_VARIATION = {"case22loop": 0.01, "case118mod": 0.005, "case39": 0.01}
-
-
-@dataclass
-class DatasetSpec:
-    """Everything that defines a dataset's content (its hash is the cache key), plus its size."""
-
-    net: Network = field(repr=False)
-    n_samples: int = 4000
-    variation: float = 0.01
-    seed: int = 0
-    lagrangian_variants: tuple[str, ...] = ("faithful",)
-    certificate: bool = True
-    discovery: dict = field(default_factory=lambda: {"seed": 0, "n_gaussian": 20, "n_uniform": 20,
-                                                     "windings": [1], "n_pairs": 0})
-    acopf_options: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT_OPTIONS))
-    warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
-    shard_size: int = 100
-
-    def __post_init__(self):
-        for key, value in (("data.n_samples", self.n_samples), ("data.shard_size", self.shard_size)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the number of load samples"
-                                  f"{' per Parquet shard' if key == 'data.shard_size' else ''})")
-        if not 0 <= self.variation < 1:
-            raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
-                              f"so v must be in [0, 1)")
-
-    def content(self) -> dict:
-        """The content-defining settings (JSON-serialisable)."""
-        return {
-            "schema": SCHEMA_VERSION,
-            "package_version": __version__,
-            "network": self.net.fingerprint(),
-            "case": self.net.name,
-            "sampler": {"kind": "uniform_per_bus", "variation": self.variation, "seed": self.seed},
-            "acopf_options": self.acopf_options,
-            "warm_options": self.warm_options,
-            "certificate": self.certificate,
-            "relaxation": _relaxation_settings() if self.certificate else None,
-            "discovery": self.discovery,
-            "shard_size": self.shard_size,
-        }
-
-    def key(self) -> str:
-        """Cache key of the labels (ACOPF branches and certificates); Lagrangian targets have their own."""
-        return hashlib.sha256(json.dumps(self.content(), sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-    def variant_content(self, variant: str) -> dict:
-        from .lagrangian import LAGRANGIAN_IPOPT_OPTIONS, VARIANTS
-        if variant not in VARIANTS:
-            raise ValueError(f"unknown Lagrangian variant {variant!r}; valid: {', '.join(VARIANTS)}")
-        return {"labels": self.key(), "variant": variant, "settings": _jsonable(VARIANTS[variant]),
-                "ipopt": LAGRANGIAN_IPOPT_OPTIONS}
-
-    def variant_key(self, variant: str) -> str:
-        """Cache key of one variant's Lagrangian targets (covers the labels' key)."""
-        return hashlib.sha256(json.dumps(self.variant_content(variant), sort_keys=True,
-                                         default=str).encode()).hexdigest()[:12]
-
-
-def _relaxation_settings() -> dict:
-    from . import relaxation
-    return {"kind": "soc_jabr", "ipopt": relaxation.DEFAULT_IPOPT_OPTIONS,
-            "version": getattr(relaxation, "RELAXATION_VERSION", 1)}
-
-
-def _jsonable(obj):
-    return json.loads(json.dumps(obj, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
-
-
-# ------------------------------------------------------------------------------------------------
-# sampling
-# ------------------------------------------------------------------------------------------------
-
-def sample_loads(net: Network, indices, variation: float, seed: int):
-    """Loads (pd, qd), each (len(indices), n_bus) p.u., of the given sample indices."""
-    indices = np.atleast_1d(np.asarray(indices, dtype=int))
-    if not (0 <= variation < 1):
-        raise ValueError(f"load variation must be in [0, 1), got {variation}")
-    f = np.empty((len(indices), net.n_bus))
-    for r, k in enumerate(indices):
-        f[r] = np.random.default_rng([int(seed), int(k)]).uniform(1 - variation, 1 + variation, net.n_bus)
-    return net.pd * f, net.qd * f
-
-
-# ------------------------------------------------------------------------------------------------
-# labelling (runs in worker processes)
-# ------------------------------------------------------------------------------------------------
-
-@dataclass
-class Branch:
-    """A solution branch at nominal load (the start of its continuation)."""
-
-    index: int
-    objective: float
-    found_by: str
-    x: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-
-
-_CONTEXT: dict = {}
-
-
-def _acopf(spec: DatasetSpec) -> ACOPF:
-    """The ACOPF of the spec's network, solving with ``spec.acopf_options`` unless a call overrides them."""
-    return ACOPF(spec.net, options=spec.acopf_options)
-
-
-def _context(spec: DatasetSpec):
-    """Per-process models, built once per dataset key and reused for every shard."""
-    key = spec.key()
-    ctx = _CONTEXT.get(key)
-    if ctx is None:
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
-        ctx = {"acopf": _acopf(spec), "lag": {}}
-        if spec.certificate:
-            from .relaxation import SOCRelaxation
-            ctx["soc"] = SOCRelaxation(spec.net)
-        _CONTEXT.clear()
-        _CONTEXT[key] = ctx
-    return ctx
-
-
-def _track(nlp: ACOPF, branch: Branch, pd, qd, spec: DatasetSpec) -> tuple[SolveResult, str]:
-    """Continue ``branch`` to the load (pd, qd): primal-dual warm start from its nominal optimum,
-    then a primal start at its nominal voltages."""
-    res = nlp.solve(pd, qd, start=warm_start(None, spec.warm_options, kind="continuation",
-                                             x=branch.x, lam_x=branch.lam_x, lam_g=branch.lam_g))
-    if res.success:
-        return res, "warm"
-    va, vm, _, _ = nlp.unpack(branch.x)
-    res = nlp.solve(pd, qd, start=primal_start(nlp, vm, va, pd=pd, qd=qd, kind="continuation_primal"))
-    return res, "primal"
-
-
-def _nearest_nominal(objective: float, branches: list[Branch]) -> set[int]:
-    """Positions of the nominal branches whose objective is nearest to ``objective`` (ties within
-    the discovery's tolerance all count)."""
-    d = np.array([abs(objective - br.objective) for br in branches])
-    return {j for j in range(len(branches)) if d[j] <= d.min() + OBJ_RTOL * max(1.0, abs(objective))}
-
-
-def landed_on(b: int, tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> int | None:
-    """The label guard: the branch ``j != b`` whose KKT point the retry of branch ``b`` (any
-    attempt but the primal-dual continuation ``"warm"``: the primal start at its nominal voltages,
-    the flat start of the nominal global branch) reached instead of its own, or None.
-
-    The solution belongs to branch ``j`` when its objective is nearer to branch ``j``'s nominal
-    objective than to ``b``'s, or when it is the same point (objective and voltages,
-    :func:`~acopfbench.discovery.same_point`) as branch ``j``'s own continuation at this sample;
-    that continuation counts only when it succeeded and its objective is nearest to ``j``'s."""
-    res = tries[b][0]
-    near = _nearest_nominal(res.objective, branches)
-    if b not in near:
-        return min(near)
-    for j, (other, o_attempt) in enumerate(tries):
-        if (j != b and o_attempt == "warm" and other.success and j in _nearest_nominal(other.objective, branches)
-                and same_point(res, other)):
-            return j
-    return None
-
-
-def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Label the samples ``indices``: (samples table, solutions table), see :func:`build_dataset`.
-
-    Branch statuses: ``ok``; ``failed`` (IPOPT's status in ``ipopt_status``); ``merged_with_<j>``
-    (the same point as the cheaper branch ``j``: the branch vanished); ``landed_on_branch_<j>``
-    (a retry reached branch ``j``'s point, see :func:`landed_on`)."""
-    ctx = _context(spec)
-    nlp: ACOPF = ctx["acopf"]
-    pds, qds = sample_loads(spec.net, indices, spec.variation, spec.seed)
-    sample_rows, sol_rows = [], []
-    for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
-        tries: list[tuple[SolveResult, str]] = []
-        for br in branches:
-            res, attempt = _track(nlp, br, pd_, qd_, spec)
-            if br.index == 0 and not res.success:
-                res, attempt = nlp.solve(pd_, qd_, start="flat"), "flat"
-            tries.append((res, attempt))
-        results: list[tuple[SolveResult, str, str]] = []
-        for b, (res, attempt) in enumerate(tries):
-            status = "ok" if res.success else "failed"
-            if res.success:
-                j = landed_on(b, tries, branches) if attempt != "warm" else None
-                if j is not None:
-                    status = f"landed_on_branch_{j}"
-                else:
-                    for j, (other, _, ost) in enumerate(results):
-                        if ost == "ok" and same_point(res, other):
-                            status = f"merged_with_{j}"
-                            break
-            results.append((res, attempt, status))
-        ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
-        have_global = bool(ok) and results[0][2] == "ok"
-        g_branch = min(ok, key=lambda t: t[1].objective)[0] if have_global else -1
-        f_global = results[g_branch][0].objective if have_global else np.nan
-        srow = {"sample": int(k), "pd": pd_, "qd": qd_, "n_ok": len(ok), "global_branch": g_branch,
-                "f_global": f_global}
-        if spec.certificate:
-            rel = ctx["soc"].solve(pd_, qd_)
-            lb = rel.lower_bound if rel.success else np.nan
-            gap = (f_global - lb) / f_global if have_global and rel.success else np.nan
-            srow.update(lower_bound=lb, soc_status=rel.status, gap=gap,
-                        certified=bool(np.isfinite(gap) and gap <= CERTIFIED_GAP), soc_time_s=rel.solve_time_s)
-        sample_rows.append(srow)
-        for b, (res, attempt, status) in enumerate(results):
-            row = {
-                "sample": int(k), "branch": b, "status": status, "ipopt_status": res.status,
-                "success": bool(res.success), "attempt": attempt,
-                "label": ("global" if b == g_branch else "local") if status == "ok" and have_global else "none",
-                "objective": res.objective, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
-                "max_violation": res.max_violation,
-                "vm": res.vm, "va": res.va, "pg": res.pg, "qg": res.qg, "lam_p": res.lam_p, "lam_q": res.lam_q,
-            }
-            sol_rows.append(row)
-    return _frame(sample_rows), _frame(sol_rows)
-
-
-def lagrangian_targets(spec: DatasetSpec, solutions: pd.DataFrame, samples: pd.DataFrame, variant: str) -> pd.DataFrame:
-    """The partial-Lagrangian minimiser (variant ``variant``) at each successful solution's own
-    multipliers: one row per (sample, branch) of ``solutions``, columns ``lag_<variant>_*``; a row
-    whose solution failed is kept with status ``not_solved`` and NaN arrays."""
-    from .lagrangian import make_lagrangian
-    ctx = _context(spec)
-    if variant not in ctx["lag"]:
-        ctx["lag"][variant] = make_lagrangian(spec.net, variant)
-    lag = ctx["lag"][variant]
-    loads = samples.set_index("sample")
-    v = variant
-    rows = []
-    for r in solutions.itertuples():
-        row = {"sample": int(r.sample), "branch": int(r.branch)}
-        if r.status == "ok":
-            lr = lag.solve(r.lam_p, r.lam_q, loads.at[r.sample, "pd"], loads.at[r.sample, "qd"])
-            row.update({f"lag_{v}_status": lr.status, f"lag_{v}_success": bool(lr.success),
-                        f"lag_{v}_iterations": lr.iterations, f"lag_{v}_time_s": lr.solve_time_s,
-                        f"lag_{v}_vm": lr.vm, f"lag_{v}_va": lr.va, f"lag_{v}_pg": lr.pg, f"lag_{v}_qg": lr.qg})
-        else:
-            nanv, nang = np.full(spec.net.n_bus, np.nan), np.full(spec.net.n_gen, np.nan)
-            row.update({f"lag_{v}_status": "not_solved", f"lag_{v}_success": False, f"lag_{v}_iterations": -1,
-                        f"lag_{v}_time_s": np.nan, f"lag_{v}_vm": nanv, f"lag_{v}_va": nanv,
-                        f"lag_{v}_pg": nang, f"lag_{v}_qg": nang})
-        rows.append(row)
-    return _frame(rows)
-
-
-def _frame(rows: list[dict]) -> pd.DataFrame:
-    df = pd.DataFrame(rows)
-    for c in df.columns:
-        if len(df) and isinstance(df[c].iloc[0], np.ndarray):
-            df[c] = [np.asarray(v, dtype=float) for v in df[c]]
-    return df
-
-
-def _process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_dir: str):
-    """Worker entry: label one shard (unless its label files verify) and add its Lagrangian-target
-    files that do not verify, each written atomically and recorded in the manifest; returns
-    (shard, n_samples, seconds)."""
-    t0 = time.perf_counter()
-    store = DatasetStore(Path(store_dir))
-    lo = shard * spec.shard_size
-    idx = np.arange(lo, lo + spec.shard_size)
-    if store.has_shard(shard):
-        samples, sols = store.read([shard])
-    else:
-        samples, sols = label_samples(spec, branches, idx)
-        store.write_shard(shard, samples, sols)
-    for v in spec.lagrangian_variants:
-        vkey = spec.variant_key(v)
-        if not store.has_variant(shard, v, vkey):
-            store.write_frame(lagrangian_targets(spec, sols, samples, v), store.variant_path(shard, v, vkey),
-                              {"variant": spec.variant_content(v)})
-    return shard, len(idx), time.perf_counter() - t0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -418,11 +146,8 @@ def default_cache_dir() -> Path:
 
 
 def nominal_branches(spec: DatasetSpec, progress: bool = False) -> tuple[list[Branch], dict]:
-    d = dict(spec.discovery)
-    d["windings"] = tuple(d.get("windings", (1,)))
-    res = discover(spec.net, seed=d.get("seed", 0), n_gaussian=d.get("n_gaussian", 20),
-                   n_uniform=d.get("n_uniform", 20), windings=d["windings"], n_pairs=d.get("n_pairs", 0),
-                   nlp=_acopf(spec), progress=progress)
+    settings = DiscoverySettings.from_dict(spec.discovery)
+    res = discover(spec.net, **settings.kwargs(), nlp=spec_acopf(spec), progress=progress)
     branches = [Branch(index=i, objective=o.objective, found_by=o.found_by, x=o.result.x, lam_x=o.result.lam_x,
                        lam_g=o.result.lam_g) for i, o in enumerate(res.optima)]
     info = res.to_dict()
@@ -498,12 +223,20 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path | None = None, n_jobs
     return ds
 
 
-def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair: str, n_jobs: int, backend: str,
-                  scheduler_address: str | None, progress: bool, need_local: bool) -> LabelledDataset:
+@dataclass
+class _CacheState:
+    """What a build finds in the dataset folder: which files verify, which shards are to label."""
+
+    meta_ok: bool
+    branches_ok: bool
+    todo: list[int]  # shards with a file that does not verify
+    failed: list[tuple[Path, str]]  # files present but failing verification, with the reason
+
+
+def _cache_state(spec: DatasetSpec, store: DatasetStore, n_shards: int, vkeys: dict[str, str]) -> _CacheState:
+    """Verify every file the dataset needs (meta, branches, each shard's labels and variant targets)."""
     root = store.root
-    n_shards = -(-spec.n_samples // spec.shard_size)
-    vkeys = {v: spec.variant_key(v) for v in spec.lagrangian_variants}
-    failed: list[tuple[Path, str]] = []  # present but failing verification
+    failed: list[tuple[Path, str]] = []
 
     def verified(path: Path) -> bool:
         why = store.problem(path)
@@ -516,24 +249,30 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
     todo = [k for k in range(n_shards)
             if not all([verified(p) for p in store.shard_paths(k)]
                        + [verified(store.variant_path(k, v, vk)) for v, vk in vkeys.items()])]
-    if not writable and (failed or not meta_ok or not branches_ok or todo):
-        missing = [p for p in [root / "meta.json", root / "branches.npz", root / "branches.json"]
-                   + [p for k in todo for p in store.shard_paths(k)]
-                   + [store.variant_path(k, v, vk) for k in todo for v, vk in vkeys.items()]
-                   if not p.exists()]
-        bad = [f"{p}: {why}" for p, why in failed] + [f"{p}: missing" for p in missing]
-        if store.manifest_problem():
-            bad.insert(0, f"{root / 'manifest.json'}: {store.manifest_problem()}")
-        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
-        raise CacheIntegrityError(
-            f"{'; '.join(bad[:3])}{more}. The dataset folder {root} is not writable, so the file(s) cannot be "
-            f"rebuilt here; repair with `{repair}` run by a user who can write there (it rebuilds only the files "
-            f"that fail verification)")
-    for path, why in failed:
-        log.warning("%s fails verification (%s): not used, rebuilding it", path, why)
+    return _CacheState(meta_ok, branches_ok, todo, failed)
 
-    if not meta_ok:
-        store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
+
+def _refuse_read_only(store: DatasetStore, state: _CacheState, vkeys: dict[str, str], repair: str) -> None:
+    """:class:`CacheIntegrityError` naming (up to three of) the files a read-only folder lacks or
+    holds damaged, and the command that repairs them."""
+    root, todo = store.root, state.todo
+    missing = [p for p in [root / "meta.json", root / "branches.npz", root / "branches.json"]
+               + [p for k in todo for p in store.shard_paths(k)]
+               + [store.variant_path(k, v, vk) for k in todo for v, vk in vkeys.items()]
+               if not p.exists()]
+    bad = [f"{p}: {why}" for p, why in state.failed] + [f"{p}: missing" for p in missing]
+    if store.manifest_problem():
+        bad.insert(0, f"{root / 'manifest.json'}: {store.manifest_problem()}")
+    more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+    raise CacheIntegrityError(
+        f"{'; '.join(bad[:3])}{more}. The dataset folder {root} is not writable, so the file(s) cannot be "
+        f"rebuilt here; repair with `{repair}` run by a user who can write there (it rebuilds only the files "
+        f"that fail verification)")
+
+
+def _branches(spec: DatasetSpec, store: DatasetStore, branches_ok: bool, progress: bool,
+              need_local: bool) -> list[Branch]:
+    """The nominal branches: read when their files verify, else discovered and written."""
     if branches_ok:
         branches, info = _read_branches(store)
     else:
@@ -547,10 +286,12 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
             f"{spec.net.name}: the network has a single optimum at nominal load ({branches[0].objective:.2f} $/h; "
             f"discovery tried {info.get('starts')} starts, {info.get('converged')} converged), so local_frac > 0 "
             f"cannot be served: run with local_frac=0, or search more starts (data.discovery.*)")
+    return branches
 
-    log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(todo), n_shards, root)
-    if todo:
-        _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress)
+
+def _read_dataset(spec: DatasetSpec, store: DatasetStore, n_shards: int, vkeys: dict[str, str], repair: str,
+                  branches: list[Branch]) -> LabelledDataset:
+    """The verified dataset's first ``spec.n_samples`` samples, with its meta and branches."""
     try:
         samples, sols = store.read(range(n_shards), vkeys)
         meta = store.read_meta()
@@ -561,7 +302,27 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
     meta["key"] = spec.key()
     meta["n_samples"] = spec.n_samples
     meta["variants"] = {v: spec.variant_content(v) | {"key": vk} for v, vk in vkeys.items()}
-    return LabelledDataset(samples=samples, solutions=sols, meta=meta, branches=branches, path=str(root))
+    return LabelledDataset(samples=samples, solutions=sols, meta=meta, branches=branches, path=str(store.root))
+
+
+def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair: str, n_jobs: int, backend: str,
+                  scheduler_address: str | None, progress: bool, need_local: bool) -> LabelledDataset:
+    """Verify, rebuild what fails (discovery, labelling) and read the dataset, under the folder's lock."""
+    root = store.root
+    n_shards = -(-spec.n_samples // spec.shard_size)
+    vkeys = {v: spec.variant_key(v) for v in spec.lagrangian_variants}
+    state = _cache_state(spec, store, n_shards, vkeys)
+    if not writable and (state.failed or not state.meta_ok or not state.branches_ok or state.todo):
+        _refuse_read_only(store, state, vkeys, repair)
+    for path, why in state.failed:
+        log.warning("%s fails verification (%s): not used, rebuilding it", path, why)
+    if not state.meta_ok:
+        store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
+    branches = _branches(spec, store, state.branches_ok, progress, need_local)
+    log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(state.todo), n_shards, root)
+    if state.todo:
+        _label_shards(spec, branches, state.todo, root, n_jobs, backend, scheduler_address, progress)
+    return _read_dataset(spec, store, n_shards, vkeys, repair, branches)
 
 
 def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress) -> None:
@@ -589,8 +350,22 @@ def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address
             client.close()
 
 
-from .trainset import TrainingSet, check_split, training_set  # noqa: E402  (re-exported)
-
-__all__ = ["Branch", "CERTIFIED_GAP", "DEFAULT_VARIATION", "DatasetSpec", "DatasetStore", "LabelledDataset",
-           "TrainingSet", "build_dataset", "check_split", "label_samples", "lagrangian_targets", "landed_on",
-           "nominal_branches", "repair_command", "sample_loads", "training_set"]
+def _process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_dir: str):
+    """Worker entry: label one shard (unless its label files verify) and add its Lagrangian-target
+    files that do not verify, each written atomically and recorded in the manifest; returns
+    (shard, n_samples, seconds)."""
+    t0 = time.perf_counter()
+    store = DatasetStore(Path(store_dir))
+    lo = shard * spec.shard_size
+    idx = np.arange(lo, lo + spec.shard_size)
+    if store.has_shard(shard):
+        samples, sols = store.read([shard])
+    else:
+        samples, sols = label_samples(spec, branches, idx)
+        store.write_shard(shard, samples, sols)
+    for v in spec.lagrangian_variants:
+        vkey = spec.variant_key(v)
+        if not store.has_variant(shard, v, vkey):
+            store.write_frame(lagrangian_targets(spec, sols, samples, v), store.variant_path(shard, v, vkey),
+                              {"variant": spec.variant_content(v)})
+    return shard, len(idx), time.perf_counter() - t0

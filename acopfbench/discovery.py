@@ -6,7 +6,7 @@ angles wind once round a cycle of the network (the mechanism of Nguyen and Turit
 power-flow solutions).  So the starts are:
 
 ``flat``        the flat start;
-``gaussian``    angles ``N(0, sigma^2)`` (``sigma`` = 0.2 and 1 rad), vm = 1;
+``gaussian``    angles ``N(0, sigma^2)`` (``sigma`` in :data:`GAUSSIAN_SIGMAS`: 0.2 and 1 rad), vm = 1;
 ``uniform``     angles ``U(-pi, pi)``, vm = 1;
 ``winding``     for each fundamental cycle of a BFS spanning tree rooted at the reference bus (one
                 per branch not in the tree), angles that wind ``+-2 pi`` (and, with
@@ -21,25 +21,72 @@ voltages differ (by more than ``v_atol`` on vm, or on angles modulo 2 pi) are co
 of equal cost (mirror images), which are one optimum for labelling.  Each optimum records how it
 was first found, how many starts reached it, and its variants.
 
-Command: ``python -m acopfbench.discover CASE [--json]``.
+How many starts of each kind, and the seed, are a :class:`DiscoverySettings` (its defaults are
+the one definition, used by :func:`discover`, the dataset's ``data.discovery`` and the
+``discover`` command).  Command: ``python -m acopfbench.discover CASE [--json]``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .acopf import ACOPF, SolveResult, Start, flat_start
+from .errors import ConfigError
 from .network import Network
 from .progress import Progress, emit_metrics
 from .tolerances import SAME_POINT_OBJ_RTOL as OBJ_RTOL
 from .tolerances import SAME_POINT_V_ATOL as V_ATOL
 
 log = logging.getLogger(__name__)
+
+#: Standard deviations (rad) of the Gaussian angle restarts, ``n_gaussian // 2`` starts each.
+GAUSSIAN_SIGMAS = (0.2, 1.0)
+
+
+@dataclass
+class DiscoverySettings:
+    """The starts of the search (see the module docstring) and their defaults.
+
+    ``seed`` seeds the random starts; ``n_gaussian`` Gaussian and ``n_uniform`` uniform angle
+    restarts; ``windings``: the numbers of turns wound round each fundamental cycle (``[1]``:
+    +-2 pi; ``[1, 2]`` adds +-4 pi); ``n_pairs`` two-cycle winding starts."""
+
+    seed: int = 0
+    n_gaussian: int = 20
+    n_uniform: int = 20
+    windings: list[int] = field(default_factory=lambda: [1])
+    n_pairs: int = 0
+
+    def as_dict(self) -> dict:
+        """The settings as a JSON-serialisable dict (the form of ``data.discovery``)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "data.discovery") -> "DiscoverySettings":
+        """The settings of ``d`` (a ``data.discovery`` dict); absent keys take the defaults, an
+        unknown one raises :class:`ConfigError` naming it."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise ConfigError(f"{where}.{unknown[0]}: unknown discovery setting; valid: {', '.join(names)}")
+        out = cls(**{k: d[k] for k in names if k in d})
+        out.windings = list(out.windings)
+        return out
+
+    def kwargs(self) -> dict:
+        """Keyword arguments of :func:`discover` (``windings`` as a tuple)."""
+        return self.as_dict() | {"windings": tuple(self.windings)}
+
+
+#: The default settings (the defaults of :func:`discover` and :func:`generate_starts`).
+DEFAULTS = DiscoverySettings()
 
 
 @dataclass
@@ -161,8 +208,9 @@ def same_point(a: SolveResult, b: SolveResult, obj_rtol=OBJ_RTOL, v_atol=V_ATOL)
 # discovery
 # ---------------------------------------------------------------------------------------------
 
-def generate_starts(nlp: ACOPF, seed: int = 0, n_gaussian: int = 20, n_uniform: int = 20,
-                    windings: tuple[int, ...] = (1,), n_pairs: int = 0):
+def generate_starts(nlp: ACOPF, seed: int = DEFAULTS.seed, n_gaussian: int = DEFAULTS.n_gaussian,
+                    n_uniform: int = DEFAULTS.n_uniform, windings: tuple[int, ...] = tuple(DEFAULTS.windings),
+                    n_pairs: int = DEFAULTS.n_pairs):
     """Yield (kind, Start) for every start of the search (see module docstring)."""
     net = nlp.net
     rng = np.random.default_rng(seed)
@@ -176,7 +224,7 @@ def generate_starts(nlp: ACOPF, seed: int = 0, n_gaussian: int = 20, n_uniform: 
         return kind, Start(kind, nlp.pack(va, vm0, pg0, qg0))
 
     yield "flat", base
-    for sigma in (0.2, 1.0):
+    for sigma in GAUSSIAN_SIGMAS:
         for _ in range(n_gaussian // 2):
             yield mk("gaussian", net.va0[root] + sigma * rng.standard_normal(net.n_bus))
     for _ in range(n_uniform):
@@ -194,8 +242,9 @@ def generate_starts(nlp: ACOPF, seed: int = 0, n_gaussian: int = 20, n_uniform: 
             yield mk("winding_pair", winding_angles(net, [(cycles[i], s1), (cycles[j], s2)], adj))
 
 
-def discover(net: Network, pd=None, qd=None, seed: int = 0, n_gaussian: int = 20, n_uniform: int = 20,
-             windings: tuple[int, ...] = (1,), n_pairs: int = 0, nlp: ACOPF | None = None,
+def discover(net: Network, pd=None, qd=None, seed: int = DEFAULTS.seed, n_gaussian: int = DEFAULTS.n_gaussian,
+             n_uniform: int = DEFAULTS.n_uniform, windings: tuple[int, ...] = tuple(DEFAULTS.windings),
+             n_pairs: int = DEFAULTS.n_pairs, nlp: ACOPF | None = None,
              progress: bool | None = False) -> DiscoveryResult:
     """Search the distinct local optima of the ACOPF of ``net`` at loads (pd, qd) (nominal when None).
     Progress: a bar when ``progress`` (None: when stderr is a terminal), log lines in any case."""

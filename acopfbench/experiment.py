@@ -21,7 +21,7 @@ from . import __version__
 from .acopf import ACOPF, DEFAULT_IPOPT_OPTIONS
 from .cases import load_case
 from .config import check_run_settings
-from .dataset import DEFAULT_VARIATION, DatasetSpec, build_dataset, training_set
+from .dataset import DatasetSpec, build_dataset, training_set
 from .harness import evaluate
 from .methods import Context, get_method
 from .metrics import compute
@@ -36,8 +36,7 @@ def case_settings(cfg, net) -> dict:
     per-case defaults of ``case_defaults`` (the paper's sizes), otherwise generic ones."""
     defaults = dict((cfg.get("case_defaults") or {}).get(net.name, {}) or {})
     n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.get("n_samples", 1000)
-    var = cfg.data.variation if cfg.data.variation is not None else defaults.get(
-        "variation", DEFAULT_VARIATION.get(net.name, 0.01))
+    var = cfg.data.variation if cfg.data.variation is not None else defaults.get("variation", 0.01)
     return {"n_samples": int(n), "variation": float(var)}
 
 

@@ -44,13 +44,13 @@ def one(case: str, kind: str, n_samples: int) -> dict:
     import psutil
 
     from acopfbench.acopf import ACOPF
-    from acopfbench.cases import load_case
-    from acopfbench.dataset import DEFAULT_VARIATION, sample_loads
+    from acopfbench.cases import case_defaults, load_case
+    from acopfbench.dataset import sample_loads
     from acopfbench.relaxation import SOCRelaxation
 
     net = load_case(case)
     ac = ACOPF(net)
-    var = DEFAULT_VARIATION.get(net.name, 0.01)
+    var = case_defaults(net.name).get("variation", 0.01)
     pds, qds = sample_loads(net, range(n_samples), var, 0)
     loads = [(net.pd, net.qd)] + list(zip(pds, qds))
     labels = [ac.solve(pd, qd, start="flat") for pd, qd in loads]

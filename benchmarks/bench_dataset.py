@@ -25,11 +25,9 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import psutil  # noqa: E402
 
-from acopfbench.cases import load_case  # noqa: E402
+from acopfbench.cases import case_defaults, load_case  # noqa: E402
 from acopfbench.config import DataConfig  # noqa: E402
-from acopfbench.dataset import DEFAULT_VARIATION, DatasetSpec, build_dataset  # noqa: E402
-
-DEFAULT_N = {"22": 4000, "118": 1900, "39": 2000}
+from acopfbench.dataset import DatasetSpec, build_dataset  # noqa: E402
 
 
 class PeakRSS(threading.Thread):
@@ -70,8 +68,9 @@ def main() -> int:
     dc = DataConfig()
     for case in args.cases:
         net = load_case(case)
-        n = args.n or DEFAULT_N.get(case, 1000)
-        spec = DatasetSpec(net=net, n_samples=n, variation=DEFAULT_VARIATION.get(net.name, 0.01),
+        defaults = case_defaults(net.name)  # conf/config.yaml's case_defaults
+        n = args.n or defaults.get("n_samples", 1000)
+        spec = DatasetSpec(net=net, n_samples=n, variation=defaults.get("variation", 0.01),
                            lagrangian_variants=tuple(dc.lagrangian_variants), certificate=True)
         cache = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="acopfbench-bench-"))
         mon = PeakRSS()

@@ -22,8 +22,8 @@ os.environ["OMP_NUM_THREADS"] = "1"
 import numpy as np  # noqa: E402
 
 from acopfbench.acopf import NEAR_START_OPTIONS, ACOPF, primal_start, warm_start  # noqa: E402
-from acopfbench.cases import load_case  # noqa: E402
-from acopfbench.dataset import DEFAULT_VARIATION, sample_loads  # noqa: E402
+from acopfbench.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.dataset import sample_loads  # noqa: E402
 from acopfbench.lagrangian import make_lagrangian  # noqa: E402
 
 
@@ -35,7 +35,7 @@ def main() -> int:
     net = load_case(args.case)
     nlp = ACOPF(net)
     lag = make_lagrangian(net, "faithful")
-    pds, qds = sample_loads(net, np.arange(args.n), DEFAULT_VARIATION.get(net.name, 0.01), 0)
+    pds, qds = sample_loads(net, np.arange(args.n), case_defaults(net.name).get("variation", 0.01), 0)
     rows: dict[str, list] = {}
     for k in range(args.n):
         exact = nlp.solve(pds[k], qds[k], start="flat")

@@ -26,8 +26,8 @@ os.environ["OMP_NUM_THREADS"] = "1"
 import numpy as np  # noqa: E402
 
 from acopfbench.acopf import ACOPF, primal_start, warm_start  # noqa: E402
-from acopfbench.cases import load_case  # noqa: E402
-from acopfbench.dataset import DEFAULT_VARIATION, sample_loads  # noqa: E402
+from acopfbench.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.dataset import sample_loads  # noqa: E402
 from acopfbench.discovery import discover, fundamental_cycles  # noqa: E402
 from acopfbench.lagrangian import VARIANTS, make_lagrangian  # noqa: E402
 
@@ -51,7 +51,7 @@ def main() -> int:
     disc = discover(net)
     branches = [o.result for o in disc.optima]
     lags = {v: make_lagrangian(net, v) for v in VARIANTS}
-    pds, qds = sample_loads(net, np.arange(args.n), DEFAULT_VARIATION.get(net.name, 0.01), 0)
+    pds, qds = sample_loads(net, np.arange(args.n), case_defaults(net.name).get("variation", 0.01), 0)
     stats: dict = {}
     t0 = time.perf_counter()
     for k in range(args.n):

@@ -26,6 +26,8 @@ import pyarrow.parquet as pq
 import pytest
 
 import acopfbench.dataset as dataset
+import acopfbench.dataspec as dataspec
+import acopfbench.labelling as labelling
 import acopfbench.relaxation as relaxation
 from acopfbench.acopf import warm_start
 from acopfbench.cases import load_case
@@ -304,7 +306,7 @@ def test_cache_key_changes_with_relaxation(net22, monkeypatch):
     assert plain.key() == plain_key  # without a certificate the relaxation is not part of the content
     monkeypatch.undo()
     assert spec.key() == key
-    monkeypatch.setattr(relaxation, "RELAXATION_VERSION", 999, raising=False)
+    monkeypatch.setattr(dataspec, "RELAXATION_VERSION", 999, raising=False)
     assert spec.key() != key
 
 
@@ -314,14 +316,14 @@ def test_cache_key_changes_with_relaxation(net22, monkeypatch):
 
 def _failing_track(monkeypatch, fail_branches):
     """Continuation of the given branches fails (IPOPT stopped after one iteration)."""
-    orig = dataset._track
+    orig = labelling._track
 
     def track(nlp, branch, pd_, qd_, spec):
         if branch.index in fail_branches:
             return nlp.solve(pd_, qd_, start="flat", options={"max_iter": 1}), "warm"
         return orig(nlp, branch, pd_, qd_, spec)
 
-    monkeypatch.setattr(dataset, "_track", track)
+    monkeypatch.setattr(labelling, "_track", track)
 
 
 def _labelled(built, samples, sols) -> LabelledDataset:
@@ -367,7 +369,7 @@ def test_global_branch_falls_back_to_flat_start(built, monkeypatch):
 def no_global(built, monkeypatch):
     """Samples 0-2 labelled with the nominal global branch lost (continuation and flat start fail)."""
     _failing_track(monkeypatch, {0})
-    nlp = dataset._context(built.spec)["acopf"]
+    nlp = labelling._context(built.spec)["acopf"]
     orig = nlp.solve
 
     def solve(pd_=None, qd_=None, start="flat", options=None, seed=None):
@@ -816,7 +818,7 @@ def test_two_concurrent_build_processes(tmp_path, n, extra, hold):
 def _retry_from(monkeypatch, spec, branch: Branch):
     """The flat-start retry of the nominal global branch lands where a warm start from ``branch``
     leads (the 22-bus loop-flow point for branch 1)."""
-    nlp = dataset._context(spec)["acopf"]
+    nlp = labelling._context(spec)["acopf"]
     orig = nlp.solve
 
     def solve(pd_=None, qd_=None, start="flat", options=None, seed=None):
@@ -858,14 +860,14 @@ def test_retry_on_a_twin_point_is_judged_by_voltages(built, monkeypatch):
     assert np.max(np.abs(np.angle(np.exp(1j * (a.va - twin.va))))) > 1.0  # a different point
     b0, b1 = built.ds.branches
     b2 = Branch(index=2, objective=b1.objective, found_by="variant", x=twin.x, lam_x=twin.lam_x, lam_g=twin.lam_g)
-    orig = dataset._track
+    orig = labelling._track
 
     def track(nlp, branch, pd_, qd_, spec):
         if branch.index == 1:  # its continuation "fails over" to the twin's point
             return orig(nlp, b2, pd_, qd_, spec)[0], "primal"
         return orig(nlp, branch, pd_, qd_, spec)
 
-    monkeypatch.setattr(dataset, "_track", track)
+    monkeypatch.setattr(labelling, "_track", track)
     smp, sol = label_samples(built.spec, [b0, b1, b2], [0, 1])
     st = sol.pivot(index="sample", columns="branch", values="status")
     assert (st[0] == "ok").all() and (st[1] == "landed_on_branch_2").all() and (st[2] == "ok").all()
@@ -950,7 +952,7 @@ def test_every_sample_infeasible(built, cache_copy, monkeypatch):
     cache, root = cache_copy
     for p in root.glob("shard-*.parquet"):
         p.unlink()
-    nlp = dataset._context(built.spec)["acopf"]
+    nlp = labelling._context(built.spec)["acopf"]
     orig = nlp.solve
     monkeypatch.setattr(nlp, "solve", lambda pd_=None, qd_=None, start="flat", options=None, seed=None:
                         orig(pd_, qd_, start=start, options=dict(options or {}, max_iter=1), seed=seed))

@@ -56,7 +56,7 @@ def test_dask_workers_did_the_labelling(cluster, both):
     """The shards were labelled on the cluster's workers (each built its models once)."""
     from distributed import Client
     with Client(cluster.scheduler_address) as c:
-        ctx_keys = c.run(lambda: list(__import__("acopfbench.dataset", fromlist=["_CONTEXT"])._CONTEXT))
+        ctx_keys = c.run(lambda: list(__import__("acopfbench.labelling", fromlist=["_CONTEXT"])._CONTEXT))
     assert len(ctx_keys) == 2
     assert any(keys == [both[0].meta["key"]] for keys in ctx_keys.values())
 

@@ -82,6 +82,25 @@ def load_case(name_or_path: str | int) -> Network:
     return net
 
 
+def case_defaults(name: str) -> dict:
+    """The paper's dataset size and load variation of network ``name`` (``n_samples``,
+    ``variation``), read from ``case_defaults`` of the primary config ``conf/config.yaml`` (their
+    one definition, which runs compose); ``{}`` for a network it does not list.  For scripts
+    that build datasets without composing a run's config (the benchmarks)."""
+    from omegaconf import OmegaConf
+
+    from ..cli import config_path
+
+    where = config_path()
+    if where.startswith("pkg://"):
+        from importlib.resources import files
+        cfg = OmegaConf.create(files("acopfbench.conf").joinpath("config.yaml").read_text())
+    else:
+        cfg = OmegaConf.load(Path(where) / "config.yaml")
+    key = ALIASES.get(str(name), str(name))
+    return dict(OmegaConf.to_container(cfg.case_defaults).get(key) or {})
+
+
 def print_input_error(exc: BaseException) -> None:
     """Print ``error: <message>`` to stderr as exactly one line (the command-line tools' report of
     an :class:`~acopfbench.errors.InputError`, before they exit with status 2)."""

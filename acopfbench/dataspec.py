@@ -1,0 +1,98 @@
+"""What defines a labelled dataset's content, and its cache keys.
+
+A :class:`DatasetSpec` holds every setting that changes what a dataset contains (network, load
+sampler, solver options, relaxation, discovery settings, schema and package version) plus its size;
+:meth:`DatasetSpec.key` hashes the content (not the size, so a larger dataset reuses the shards of a
+smaller one) and names the dataset's folder in the cache; each Lagrangian variant's targets have
+their own key (:meth:`DatasetSpec.variant_key`), which covers the labels' key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import __version__, lagrangian, relaxation
+from .acopf import DEFAULT_IPOPT_OPTIONS, WARM_START_OPTIONS
+from .discovery import DiscoverySettings
+from .errors import ConfigError
+from .network import Network
+
+#: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
+SCHEMA_VERSION = 2
+
+#: Version of the SOC relaxation behind the certificates, part of the key: raise it when the
+#: relaxation's formulation changes in a way its IPOPT options do not show (the cached lower bounds
+#: are then stale).  Version 1 is the Jabr relaxation of :class:`acopfbench.relaxation.SOCRelaxation`.
+RELAXATION_VERSION = 1
+
+
+@dataclass
+class DatasetSpec:
+    """Everything that defines a dataset's content (its hash is the cache key), plus its size."""
+
+    net: Network = field(repr=False)
+    n_samples: int = 4000
+    variation: float = 0.01
+    seed: int = 0
+    lagrangian_variants: tuple[str, ...] = ("faithful",)
+    certificate: bool = True
+    discovery: dict = field(default_factory=lambda: DiscoverySettings().as_dict())
+    acopf_options: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT_OPTIONS))
+    warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
+    shard_size: int = 100
+
+    def __post_init__(self):
+        for key, value in (("data.n_samples", self.n_samples), ("data.shard_size", self.shard_size)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the number of load samples"
+                                  f"{' per Parquet shard' if key == 'data.shard_size' else ''})")
+        if not 0 <= self.variation < 1:
+            raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
+                              f"so v must be in [0, 1)")
+
+    def content(self) -> dict:
+        """The content-defining settings (JSON-serialisable)."""
+        return {
+            "schema": SCHEMA_VERSION,
+            "package_version": __version__,
+            "network": self.net.fingerprint(),
+            "case": self.net.name,
+            "sampler": {"kind": "uniform_per_bus", "variation": self.variation, "seed": self.seed},
+            "acopf_options": self.acopf_options,
+            "warm_options": self.warm_options,
+            "certificate": self.certificate,
+            "relaxation": _relaxation_settings() if self.certificate else None,
+            "discovery": self.discovery,
+            "shard_size": self.shard_size,
+        }
+
+    def key(self) -> str:
+        """Cache key of the labels (ACOPF branches and certificates); Lagrangian targets have their own."""
+        return _hash(self.content(), 16)
+
+    def variant_content(self, variant: str) -> dict:
+        if variant not in lagrangian.VARIANTS:
+            raise ValueError(f"unknown Lagrangian variant {variant!r}; valid: {', '.join(lagrangian.VARIANTS)}")
+        return {"labels": self.key(), "variant": variant, "settings": _jsonable(lagrangian.VARIANTS[variant]),
+                "ipopt": lagrangian.LAGRANGIAN_IPOPT_OPTIONS}
+
+    def variant_key(self, variant: str) -> str:
+        """Cache key of one variant's Lagrangian targets (covers the labels' key)."""
+        return _hash(self.variant_content(variant), 12)
+
+
+def _hash(content: dict, n: int) -> str:
+    """First ``n`` hex digits of the SHA-256 of ``content`` as sorted-key JSON."""
+    return hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:n]
+
+
+def _relaxation_settings() -> dict:
+    return {"kind": "soc_jabr", "ipopt": relaxation.DEFAULT_IPOPT_OPTIONS, "version": RELAXATION_VERSION}
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
