@@ -11,7 +11,8 @@ MATLAB that case files in the wild use, and nothing else:
 * assignments into tables that follow them, e.g. ``mpc.bus(:,3) = 2.15*mpc.bus(:,3);``,
   ``mpc.bus(:,12) = 1.05;`` or ``mpc.bus(mpc.bus(:,3)<0,[3,4]) = 0;``: an expression language of
   numbers, ``+ - * / ^`` (and their element-wise forms), comparisons, parentheses, ``[a, b]`` index
-  lists, ``:`` and references ``mpc.TABLE(rows, cols)``, evaluated on numpy arrays.
+  lists, ``:`` and references ``mpc.TABLE(rows, cols)``, evaluated on numpy arrays by
+  :mod:`acopfbench.matexpr`.
 
 Anything else raises :class:`MatpowerParseError` naming the file, the line and what was expected:
 a statement is never skipped silently, because a reader that drops the statements after the tables
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .matexpr import MAX_NESTING, ExprError, Parser, clip, evaluate  # noqa: F401  (MAX_NESTING, evaluate re-exported)
 
 # MATPOWER column indices (0-based), named as in MATPOWER's idx_bus / idx_gen / idx_brch / idx_cost.
 BUS_I, BUS_TYPE, PD, QD, GS, BS, BUS_AREA, VM, VA, BASE_KV, ZONE, VMAX, VMIN = range(13)
@@ -58,12 +60,6 @@ def column_name(table: str, col: int) -> str:
     if name is None and table == "gencost" and col >= COST:
         name = f"COST+{col - COST}" if col > COST else "COST"
     return name or f"column {col + 1}"
-
-#: Deepest nesting of parentheses, brackets and unary signs the expression reader accepts (real
-#: case files nest two or three levels; the limit keeps the recursive-descent reader far from
-#: Python's recursion limit).
-MAX_NESTING = 64
-
 
 class MatpowerParseError(InputError):
     """A case file that cannot be read; the message starts with ``file:line:``."""
@@ -109,222 +105,6 @@ class MatpowerCase:
     @property
     def gencost(self) -> np.ndarray | None:
         return self.tables.get("gencost")
-
-
-# --------------------------------------------------------------------------------------------
-# Lexer and expression evaluator
-# --------------------------------------------------------------------------------------------
-
-_TOKEN = re.compile(
-    r"\s*(?:"
-    r"(?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
-    r"|(?P<name>[A-Za-z_][A-Za-z_0-9]*)"
-    r"|(?P<op>\.\*|\./|\.\^|<=|>=|==|~=|[-+*/^()<>,:\[\].&|~])"
-    r")"
-)
-
-
-class _ExprError(ValueError):
-    pass
-
-
-def _clip(text: str, n: int = 80) -> str:
-    """``repr`` of an expression, shortened to ``n`` characters for one-line messages."""
-    t = text.strip()
-    return repr(t) if len(t) <= n else repr(t[:n]) + f" ... ({len(t)} characters)"
-
-
-def _tokenize(text: str) -> list[tuple[str, str]]:
-    tokens, pos = [], 0
-    text = text.rstrip()
-    while pos < len(text):
-        m = _TOKEN.match(text, pos)
-        if not m or m.end() == pos:
-            raise _ExprError(f"unexpected character {text[pos:].strip()[:1]!r} in {_clip(text)}")
-        kind = m.lastgroup
-        tokens.append((kind, m.group(kind)))
-        pos = m.end()
-    return tokens
-
-
-class _Parser:
-    """Recursive-descent evaluator for the expression subset documented at the top of the module."""
-
-    def __init__(self, text: str, tables: dict[str, np.ndarray] | None):
-        self.text = text
-        self.tokens = _tokenize(text)
-        self.i = 0
-        self.tables = tables
-        self.depth = 0
-
-    def _nest(self):
-        """Enter one level of nesting (parenthesis, bracket, unary sign): at most MAX_NESTING."""
-        self.depth += 1
-        if self.depth > MAX_NESTING:
-            raise _ExprError(f"expression nested deeper than {MAX_NESTING} levels (parentheses, brackets or "
-                             f"signs) in {_clip(self.text)}")
-
-    def peek(self, k: int = 0):
-        j = self.i + k
-        return self.tokens[j] if j < len(self.tokens) else (None, None)
-
-    def take(self, value: str | None = None):
-        tok = self.peek()
-        if tok[0] is None:
-            raise _ExprError(f"unexpected end of expression {_clip(self.text)}")
-        if value is not None and tok[1] != value:
-            raise _ExprError(f"expected {value!r} but found {tok[1]!r} in {_clip(self.text)}")
-        self.i += 1
-        return tok
-
-    def at_end(self) -> bool:
-        return self.i >= len(self.tokens)
-
-    # grammar ---------------------------------------------------------------------------------
-    def expr(self):
-        left = self.add()
-        op = self.peek()[1]
-        if op in ("<", ">", "<=", ">=", "==", "~="):
-            self.take()
-            right = self.add()
-            return {
-                "<": np.less, ">": np.greater, "<=": np.less_equal, ">=": np.greater_equal,
-                "==": np.equal, "~=": np.not_equal,
-            }[op](left, right)
-        return left
-
-    def add(self):
-        val = self.mul()
-        while self.peek()[1] in ("+", "-"):
-            op = self.take()[1]
-            rhs = self.mul()
-            val = val + rhs if op == "+" else val - rhs
-        return val
-
-    def mul(self):
-        val = self.unary()
-        while self.peek()[1] in ("*", "/", ".*", "./"):
-            op = self.take()[1]
-            rhs = self.unary()
-            if op in ("*", ".*"):
-                if op == "*" and np.ndim(val) > 0 and np.ndim(rhs) > 0:
-                    raise _ExprError(f"matrix product of two arrays is not supported in {_clip(self.text)}")
-                val = val * rhs
-            else:
-                val = val / rhs
-        return val
-
-    def unary(self):
-        op = self.peek()[1]
-        if op in ("-", "+"):
-            self.take()
-            self._nest()
-            val = self.unary()
-            self.depth -= 1
-            return -val if op == "-" else val
-        return self.power()
-
-    def power(self):
-        base = self.atom()
-        if self.peek()[1] in ("^", ".^"):
-            self.take()
-            return np.power(base, self.unary())
-        return base
-
-    def atom(self):
-        kind, value = self.peek()
-        if kind == "num":
-            self.take()
-            return float(value)
-        if kind == "name":
-            if value in ("Inf", "inf"):
-                self.take()
-                return np.inf
-            if value in ("NaN", "nan"):
-                self.take()
-                return np.nan
-            if value == "pi":
-                self.take()
-                return np.pi
-            if value == "mpc":
-                return self.reference()
-            raise _ExprError(f"unknown name {value!r} in {_clip(self.text)}")
-        if value == "(":
-            self.take()
-            self._nest()
-            val = self.expr()
-            self.take(")")
-            self.depth -= 1
-            return val
-        if value == "[":
-            self.take()
-            self._nest()
-            items = []
-            while self.peek()[1] != "]":
-                items.append(self.expr())
-                if self.peek()[1] == ",":
-                    self.take()
-            self.take("]")
-            self.depth -= 1
-            return np.array(items, dtype=float)
-        raise _ExprError(f"expected a number, '(' or mpc.TABLE(...) but found {value!r} in {_clip(self.text)}")
-
-    def reference(self):
-        """``mpc.NAME`` or ``mpc.NAME(rows, cols)`` -> the referenced values."""
-        name, rows, cols = self.target()
-        table = self._table(name)
-        if rows is None:
-            return table
-        return table[np.ix_(self._index(rows, table.shape[0]), self._index(cols, table.shape[1]))].squeeze()
-
-    def target(self):
-        self.take("mpc")
-        self.take(".")
-        kind, name = self.take()
-        if kind != "name":
-            raise _ExprError(f"expected a field name after 'mpc.' in {_clip(self.text)}")
-        if self.peek()[1] != "(":
-            return name, None, None
-        self.take("(")
-        rows = self.index_expr()
-        self.take(",")
-        cols = self.index_expr()
-        self.take(")")
-        return name, rows, cols
-
-    def index_expr(self):
-        if self.peek()[1] == ":" and self.peek(1)[1] in (",", ")"):
-            self.take()
-            return slice(None)
-        return self.expr()
-
-    def _table(self, name: str) -> np.ndarray:
-        if self.tables is None or name not in self.tables:
-            raise _ExprError(f"mpc.{name} is used before it is defined")
-        return self.tables[name]
-
-    @staticmethod
-    def _index(idx, n: int) -> np.ndarray:
-        if isinstance(idx, slice):
-            return np.arange(n)
-        arr = np.atleast_1d(np.asarray(idx))
-        if arr.dtype == bool:
-            if arr.size != n:
-                raise _ExprError(f"logical index of length {arr.size} for a dimension of size {n}")
-            return np.flatnonzero(arr)
-        if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)) or np.any(arr < 1) or np.any(arr > n):
-            raise _ExprError(f"index {arr.tolist()} out of range 1..{n}")
-        return arr.astype(int) - 1
-
-
-def evaluate(text: str, tables: dict[str, np.ndarray] | None = None):
-    """Evaluate one expression of the supported subset (used for table entries and right-hand sides)."""
-    p = _Parser(text, tables)
-    with np.errstate(all="ignore"):  # 1/0, 10^999: inf or NaN, refused by the network's checks
-        val = p.expr()
-    if not p.at_end():
-        raise _ExprError(f"unexpected {p.peek()[1]!r} in {_clip(text)}")
-    return val
 
 
 # --------------------------------------------------------------------------------------------
@@ -378,7 +158,7 @@ def _parse_table(path, rows_text: list[tuple[int, str]]) -> tuple[np.ndarray, li
                 continue
             try:
                 rows.append([float(evaluate(e)) for e in entries])
-            except _ExprError as exc:
+            except ExprError as exc:
                 raise MatpowerParseError(path, lineno, f"table entry: {exc}") from None
             row_lines.append(lineno)
     if not rows:
@@ -412,6 +192,7 @@ def read_case(path: str | Path) -> MatpowerCase:
 
 
 def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
+    """Parse the text of a MATPOWER version-2 case file (``path`` names it in errors)."""
     lines = text.splitlines()
     name = Path(str(path)).stem
     tables: dict[str, np.ndarray] = {}
@@ -437,27 +218,7 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
         m = _OPEN_BLOCK.match(line)
         if m:
             fld, opener = m.group("field"), m.group("open")
-            closer = "]" if opener == "[" else "}"
-            body: list[tuple[int, str]] = []
-            rest = m.group("rest")
-            start_line = lineno
-            while True:
-                if closer in rest:
-                    before, after = rest.split(closer, 1)
-                    body.append((lineno, before))
-                    if after.strip() not in ("", ";"):
-                        raise MatpowerParseError(path, lineno, f"unexpected text {_clip(after)} after '{closer}'")
-                    break
-                body.append((lineno, rest))
-                if i >= len(lines):
-                    raise MatpowerParseError(path, start_line, f"mpc.{fld}: no closing '{closer}' before end of file")
-                lineno = i + 1
-                rest = _strip_comment(lines[i])
-                i += 1
-                if re.match(r"^\s*mpc\.\w+", rest):
-                    raise MatpowerParseError(
-                        path, start_line, f"mpc.{fld} opened at line {start_line} has no closing '{closer}' "
-                                          f"before the statement at line {lineno}")
+            body, i = _read_block(lines, i, lineno, m.group("rest"), fld, "]" if opener == "[" else "}", path)
             if opener == "[":
                 tables[fld], row_lines[fld] = _parse_table(path, body)
             else:
@@ -470,7 +231,40 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
         if "baseMVA" in text_fields:
             base_mva = text_fields.pop("baseMVA")
             field_lines["baseMVA"] = lineno
-    version = text_fields.get("version")
+    _check_case(path, tables, text_fields.get("version"), version_seen, base_mva)
+    return MatpowerCase(name=name, path=str(path), base_mva=float(base_mva), tables=tables,
+                        text_fields=text_fields, modifications=modifications, row_lines=row_lines,
+                        field_lines=field_lines)
+
+
+def _read_block(lines: list[str], i: int, lineno: int, rest: str, fld: str, closer: str,
+                path) -> tuple[list[tuple[int, str]], int]:
+    """The body of the block ``mpc.FLD = [`` (or ``{``) opened at line ``lineno``, whose text
+    after the opener is ``rest``, up to its ``closer``: ((line, text) per line, index of the next
+    line).  A block that runs into the next ``mpc.`` statement or the end of file is refused."""
+    body: list[tuple[int, str]] = []
+    start_line = lineno
+    while True:
+        if closer in rest:
+            before, after = rest.split(closer, 1)
+            body.append((lineno, before))
+            if after.strip() not in ("", ";"):
+                raise MatpowerParseError(path, lineno, f"unexpected text {clip(after)} after '{closer}'")
+            return body, i
+        body.append((lineno, rest))
+        if i >= len(lines):
+            raise MatpowerParseError(path, start_line, f"mpc.{fld}: no closing '{closer}' before end of file")
+        lineno = i + 1
+        rest = _strip_comment(lines[i])
+        i += 1
+        if re.match(r"^\s*mpc\.\w+", rest):
+            raise MatpowerParseError(
+                path, start_line, f"mpc.{fld} opened at line {start_line} has no closing '{closer}' "
+                                  f"before the statement at line {lineno}")
+
+
+def _check_case(path, tables: dict[str, np.ndarray], version, version_seen: bool, base_mva) -> None:
+    """The format version (2, where given), ``baseMVA`` and the required tables with enough columns."""
     if version_seen and str(version) != "2":
         raise MatpowerParseError(path, 0, f"MATPOWER case format version {version!r} is not supported (expected '2')")
     if base_mva is None:
@@ -481,29 +275,26 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
         if tables[tab].shape[0] == 0 or tables[tab].shape[1] < ncol:
             raise MatpowerParseError(
                 path, 0, f"mpc.{tab} has {tables[tab].shape[1]} columns, expected at least {ncol}")
-    return MatpowerCase(name=name, path=str(path), base_mva=float(base_mva), tables=tables,
-                        text_fields=text_fields, modifications=modifications, row_lines=row_lines,
-                        field_lines=field_lines)
 
 
 def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
     m = _INDEXED.match(stmt)
     if m and "(" in m.group("lhs"):
         try:
-            p = _Parser(m.group("lhs"), tables)
+            p = Parser(m.group("lhs"), tables)
             fld, rows, cols = p.target()
             if not p.at_end():
-                raise _ExprError(f"unexpected {p.peek()[1]!r} on the left-hand side")
-            table = p._table(fld)
+                raise ExprError(f"unexpected {p.peek()[1]!r} on the left-hand side")
+            table = p.table(fld)
             value = evaluate(m.group("rhs"), tables)
-            r = p._index(rows, table.shape[0])
-            c = p._index(cols, table.shape[1])
+            r = p.index(rows, table.shape[0])
+            c = p.index(cols, table.shape[1])
             table[np.ix_(r, c)] = np.broadcast_to(np.reshape(value, (-1, 1)) if np.ndim(value) == 1 and len(c) == 1
                                                   else value, (len(r), len(c)))
-        except (_ExprError, ValueError) as exc:
+        except (ExprError, ValueError) as exc:
             raise MatpowerParseError(
                 path, lineno,
-                f"cannot apply {_clip(stmt)}: {exc} (expected an assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
+                f"cannot apply {clip(stmt)}: {exc} (expected an assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
             ) from None
         modifications.append(stmt)
         return
@@ -516,8 +307,8 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
             return
         try:
             value = evaluate(rhs, tables)
-        except _ExprError as exc:
-            raise MatpowerParseError(path, lineno, f"cannot evaluate {_clip(stmt)}: {exc}") from None
+        except ExprError as exc:
+            raise MatpowerParseError(path, lineno, f"cannot evaluate {clip(stmt)}: {exc}") from None
         if fld == "baseMVA":
             text_fields["baseMVA"] = float(value)
         elif np.ndim(value) == 0:
@@ -529,7 +320,7 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
         return
     raise MatpowerParseError(
         path, lineno,
-        f"cannot interpret {_clip(stmt)} (expected 'mpc.FIELD = value;', a table 'mpc.FIELD = [...]' or an "
+        f"cannot interpret {clip(stmt)} (expected 'mpc.FIELD = value;', a table 'mpc.FIELD = [...]' or an "
         f"assignment like 'mpc.bus(:,3) = 2.15*mpc.bus(:,3);')",
     )
 
