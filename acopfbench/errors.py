@@ -27,5 +27,9 @@ class DatasetError(InputError):
     for ``local_frac > 0``, ...); the message says what was found and what to change."""
 
 
+class NetworkError(InputError):
+    """A case that parses but cannot be modelled (e.g. unsupported cost model, no reference bus)."""
+
+
 class CertificateError(InputError):
     """A certificate that cannot be built as asked (unknown relaxation kind or solver setting)."""
