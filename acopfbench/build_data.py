@@ -26,23 +26,23 @@ register()
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
-    import json
     import sys
 
-    from .cases import load_case, print_input_error
-    from .errors import InputError
-    from .experiment import get_dataset
+    from .cli import with_case
+    rc = with_case(cfg.case, lambda net: _build(cfg, net))
+    if rc:
+        sys.exit(rc)  # one line printed; Hydra lets SystemExit through without printing anything
 
-    try:
-        net = load_case(cfg.case)
-        spec, ds = get_dataset(cfg, net, progress=cfg.progress)
-    except InputError as exc:
-        # one line, exit status 2; Hydra lets SystemExit through without printing anything
-        print_input_error(exc)
-        sys.exit(2)
+
+def _build(cfg, net) -> int:
+    """Build (or read) the run's dataset of ``net`` and print its summary as JSON."""
+    import json
+
+    from .experiment import get_dataset
+    spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     out = {"case": net.name, "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s, **ds.summary()}
     print(json.dumps(out, indent=2, default=str))
-
+    return 0
 
 if __name__ == "__main__":
     main()

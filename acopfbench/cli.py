@@ -1,5 +1,6 @@
 """What the command-line entry points share: where the Hydra configs are, and how an entry point
-ends on a user-input error or a signal.
+ends on a user-input error or a signal (:func:`run_entry` for the Hydra entry points,
+:func:`with_case` for the tools that take a case).
 
 The configs live in the repository's top-level ``conf/`` (the source); the wheel ships the same
 files as the package ``acopfbench.conf``.  :data:`CONFIG_PATH` is that folder in a source checkout
@@ -39,9 +40,10 @@ def exit_code_for_signal(signum: int) -> int:
 def run_entry(fn, prog: str):
     """Call the entry point ``fn()``; an :class:`~acopfbench.errors.InputError` that escapes it
     ends the process with status 2 and one line ``<prog>: error: <message>`` on stderr, a signal
-    turned into :class:`~acopfbench.tracking.Interrupted` (or Ctrl-C) with 128 + signal number
+    turned into :class:`~acopfbench.progress.Interrupted` (or Ctrl-C) with 128 + signal number
     after any sweep parent run still open in this process is ended as KILLED."""
-    from .tracking import Interrupted, close_open_sweep
+    from .progress import Interrupted
+    from .sweeps import close_open_sweep
     try:
         return fn()
     except InputError as exc:
@@ -54,3 +56,16 @@ def run_entry(fn, prog: str):
         close_open_sweep("KILLED")
         print(f"{prog}: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
         raise SystemExit(exit_code_for_signal(signum)) from None
+
+
+def with_case(case: str, work) -> int:
+    """``work(net)`` on the network of ``case`` (a bundled name or a MATPOWER path), returning its
+    exit status; unreadable or invalid input (any :class:`~acopfbench.errors.InputError`, from
+    reading the case or from ``work``) prints one line ``error: <file:line: message>`` on stderr
+    and returns status 2."""
+    from .cases import load_case, print_input_error
+    try:
+        return work(load_case(case))
+    except InputError as exc:
+        print_input_error(exc)
+        return EXIT_INPUT_ERROR

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
 
 from .errors import ConfigError
 
@@ -30,18 +31,32 @@ class MethodConfig:
 
 
 @dataclass
-class ModelConfig:
-    hidden: list[int] = field(default_factory=lambda: [256, 256])
-    activation: str = "relu"
-    output: str = "linear"
+class TrainConfig:
+    """The networks' architecture and training: the ``model`` group of the config and the settings
+    :class:`acopfbench.models.MLPRegressor` trains with (one definition for both)."""
+
+    hidden: list[int] = field(default_factory=lambda: [256, 256])  # hidden layer widths
+    activation: str = "relu"  # relu | sigmoid | tanh
+    output: str = "linear"  # linear | sigmoid (outputs scaled to [lo, hi])
     lr: float = 1e-3
     weight_decay: float = 0.0
     batch_size: int = 64
     max_epochs: int = 400
-    patience: int = 30
+    patience: int = 30  # early stopping: epochs without a better validation loss
     val_frac: float = 0.1
     seed: int = 0
-    device: str = "auto"
+    device: str = "auto"  # auto: a GPU when there is one
+
+    @classmethod
+    def from_cfg(cls, model, seed: int) -> "TrainConfig":
+        """The settings of a composed ``model`` group, seeded with the run's ``seed``."""
+        cfg = cls(**{k: (tuple(v) if k == "hidden" else v) for k, v in dict(model).items()})
+        cfg.seed = int(seed)
+        return cfg
+
+
+#: The ``model`` group's schema is the training configuration itself.
+ModelConfig = TrainConfig
 
 
 @dataclass
@@ -90,8 +105,11 @@ class ParallelConfig:
 
 @dataclass
 class CaseDefaults:
-    n_samples: int = 1000
-    variation: float = 0.01
+    """A network's dataset size and load variation where ``data.n_samples`` / ``data.variation``
+    are null; the values live in ``conf/config.yaml`` only (``case_defaults``, ``other_case_defaults``)."""
+
+    n_samples: int = MISSING
+    variation: float = MISSING
 
 
 @dataclass
@@ -105,7 +123,8 @@ class RunConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     parallel: ParallelConfig = field(default_factory=ParallelConfig)
-    case_defaults: dict[str, CaseDefaults] = field(default_factory=dict)
+    case_defaults: dict[str, CaseDefaults] = field(default_factory=dict)  # per network name
+    other_case_defaults: CaseDefaults = field(default_factory=CaseDefaults)  # any other network
     progress: Optional[bool] = None  # None: a bar when stderr is a terminal
     grid: list[dict[str, Any]] = field(default_factory=list)  # experiment=paper: the jobs of the grid
     grid_point: Optional[int] = None  # experiment=paper: which job of ``grid`` this run is

@@ -29,20 +29,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--double-winding", action="store_true", help="also wind +-4 pi round each cycle")
     args = ap.parse_args(argv)
 
-    from .cases import load_case_for_cli, print_input_error
-    from .discovery import discover
-    from .errors import InputError
+    from .cli import with_case
+    return with_case(args.case, lambda net: _discover(net, args))
 
-    net = load_case_for_cli(args.case)
-    if net is None:
-        return 2
-    try:
-        res = discover(net, seed=args.seed, n_gaussian=args.gaussian, n_uniform=args.uniform,
-                       windings=(1, 2) if args.double_winding else (1,), n_pairs=args.pairs,
-                       progress=not args.json and sys.stderr.isatty())
-    except InputError as exc:
-        print_input_error(exc)
-        return 2
+
+def _discover(net, args) -> int:
+    """The optima of ``net`` printed; exit status 0 when one was found, else 1."""
+    from .discovery import discover
+    res = discover(net, seed=args.seed, n_gaussian=args.gaussian, n_uniform=args.uniform,
+                   windings=(1, 2) if args.double_winding else (1,), n_pairs=args.pairs,
+                   progress=not args.json and sys.stderr.isatty())
     if args.json:
         print(json.dumps(res.to_dict()))
     else:
@@ -52,7 +48,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {o.objective:14.4f} $/h  gap {100 * o.gap:7.2f} %  first by {o.found_by:12s} hits {o.hits:4d}"
                   f"  voltage variants {1 + len(o.variants)}")
     return 0 if res.optima else 1
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -12,6 +12,7 @@ import logging
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +21,12 @@ import pandas as pd
 from . import __version__
 from .acopf import ACOPF, DEFAULT_IPOPT_OPTIONS
 from .cases import load_case
-from .config import check_run_settings
-from .dataset import DEFAULT_VARIATION, DatasetSpec, build_dataset, training_set
+from .config import TrainConfig, check_run_settings
+from .dataset import DatasetSpec, build_dataset, training_set
 from .harness import evaluate
 from .methods import Context, get_method
 from .metrics import compute
-from .models import History, TrainConfig
+from .models import History
 from .progress import emit_metrics
 
 log = logging.getLogger(__name__)
@@ -33,11 +34,11 @@ log = logging.getLogger(__name__)
 
 def case_settings(cfg, net) -> dict:
     """Dataset size and load variation of this run: the ``data`` group where set, otherwise the
-    per-case defaults of ``case_defaults`` (the paper's sizes), otherwise generic ones."""
-    defaults = dict((cfg.get("case_defaults") or {}).get(net.name, {}) or {})
-    n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.get("n_samples", 1000)
-    var = cfg.data.variation if cfg.data.variation is not None else defaults.get(
-        "variation", DEFAULT_VARIATION.get(net.name, 0.01))
+    network's ``case_defaults`` (the paper's sizes), otherwise ``other_case_defaults`` (all in
+    ``conf/config.yaml``)."""
+    defaults = cfg.case_defaults.get(net.name) or cfg.other_case_defaults
+    n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.n_samples
+    var = cfg.data.variation if cfg.data.variation is not None else defaults.variation
     return {"n_samples": int(n), "variation": float(var)}
 
 
@@ -77,8 +78,23 @@ def _curves(info: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+@dataclass
+class RunOutcome:
+    """What a run returns: its metrics (``metrics.json``; keys in :data:`acopfbench.metrics.KEYS`)
+    and its context (``context.json``: network, dataset, training set, IPOPT options, version)."""
+
+    metrics: dict
+    context: dict
+
+
 def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     """Execute one configured run; returns its metrics (also written to ``metrics.json``)."""
+    return run_job(cfg, run_dir, progress).metrics
+
+
+def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcome:
+    """Execute one configured run: network -> dataset -> training set -> method -> harness ->
+    metrics, every result written to ``run_dir``."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     progress = sys.stderr.isatty() if progress is None else progress
     run_dir = Path(run_dir)
@@ -91,10 +107,8 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     emit_metrics({"time.dataset_s": ds.build_time_s})
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
                       local_choice=cfg.data.local_choice)
-    model_cfg = TrainConfig(**{k: (tuple(v) if k == "hidden" else v) for k, v in dict(cfg.model).items()})
-    model_cfg.seed = int(cfg.seed)
-    ipopt = dict(cfg.solver.ipopt or {})
-    ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=model_cfg, ipopt_options=ipopt)
+    ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
+                  ipopt_options=dict(cfg.solver.ipopt or {}))
     params = {k: v for k, v in dict(cfg.method).items() if k != "name" and v is not None}
     method = get_method(cfg.method.name)(params, ctx)
     t0 = time.perf_counter()
@@ -103,9 +117,8 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
     emit_metrics({"time.train_s": train_time})
     pred = method.predict(ts.test)
     df = evaluate(method, ts.test, ctx, pred, baselines=tuple(cfg.solver.baselines), progress=progress)
-    metrics = compute(df, method.uses_ipopt)
     summary = ds.summary()
-    metrics.update({
+    metrics = _run_metrics(compute(df, method.kind), info, {
         "train_time_s": train_time,
         "n_train": ts.info["n_train"], "n_local_train": ts.n_local,
         "dataset_samples": summary["n_samples"], "dataset_branches": summary["n_branches"],
@@ -113,25 +126,36 @@ def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
         "dataset_build_time_s": ds.build_time_s,
         "run_time_s": time.perf_counter() - t_start,
     })
+    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
+               "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
+               "ipopt_options": {**DEFAULT_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
+               "n_samples": spec.n_samples, "variation": spec.variation}
+    _write_results(run_dir, df, info, method.models, metrics, context)
+    return RunOutcome(metrics, context)
+
+
+def _run_metrics(metrics: dict, info: dict, run_keys: dict) -> dict:
+    """The harness's metrics, the run's own keys and the numbers of the training info
+    (``train_<key>``), numpy scalars as Python floats."""
+    metrics = {**metrics, **run_keys}
     for k, v in info.items():
         if k != "curves" and isinstance(v, (int, float, np.integer, np.floating)):
             metrics[f"train_{k}"] = float(v)
-    metrics = {k: (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in metrics.items()}
+    return {k: (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in metrics.items()}
+
+
+def _write_results(run_dir: Path, df: pd.DataFrame, info: dict, models: dict, metrics: dict, context: dict) -> None:
+    """``instances.parquet``, ``curves.csv``, ``weights.pt``, ``metrics.json`` and ``context.json``."""
     df.to_parquet(run_dir / "instances.parquet", index=False)
     curves = _curves(info)
     if len(curves):
         curves.to_csv(run_dir / "curves.csv", index=False)
-    if method.models:
+    if models:
         import torch
-        torch.save({k: m.state_dict() for k, m in method.models.items() if hasattr(m, "state_dict")},
+        torch.save({k: m.state_dict() for k, m in models.items() if hasattr(m, "state_dict")},
                    run_dir / "weights.pt")
-    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
-               "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
-               "ipopt_options": {**DEFAULT_IPOPT_OPTIONS, **ipopt}, "package_version": __version__,
-               "n_samples": spec.n_samples, "variation": spec.variation}
     (run_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2, sort_keys=True))
     (run_dir / "context.json").write_text(json.dumps(_clean(context), indent=2, sort_keys=True, default=str))
-    return metrics
 
 
 def _clean(obj):

@@ -23,24 +23,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from .config import TrainConfig
 from .progress import Progress, emit_metrics
 
 log = logging.getLogger(__name__)
 
-
-@dataclass
-class TrainConfig:
-    hidden: tuple[int, ...] = (256, 256)
-    activation: str = "relu"  # relu | sigmoid | tanh
-    output: str = "linear"  # linear | sigmoid (outputs scaled to [lo, hi])
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    batch_size: int = 64
-    max_epochs: int = 400
-    patience: int = 30
-    val_frac: float = 0.1
-    seed: int = 0
-    device: str = "auto"
+__all__ = ["History", "MLPRegressor", "Standardizer", "TrainConfig", "mlp", "resolve_device"]
 
 
 def resolve_device(device: str) -> torch.device:
@@ -92,6 +80,11 @@ class History:
     best_epoch: int = 0
     time_s: float = 0.0
 
+    @property
+    def best_val_loss(self) -> float:
+        """The validation loss at the best epoch (the weights kept); NaN without a validation split."""
+        return self.val_loss[self.best_epoch] if self.val_loss else np.nan
+
 
 class MLPRegressor:
     """An MLP from ``X`` to ``Y`` with standardised inputs; outputs standardised (linear output)
@@ -113,19 +106,40 @@ class MLPRegressor:
             return np.clip((y - self.y_lo) / span, 0.0, 1.0)
         return self.ys(y)
 
-    def fit(self, x: np.ndarray, y: np.ndarray) -> History:
-        cfg = self.cfg
+    def _check_data(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """``x``, ``y`` as float64 2-D arrays with equal rows and finite values (else ValueError);
+        a sigmoid output also needs its bounds."""
         x = np.asarray(x, np.float64)
         y = np.asarray(y, np.float64)
         if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
             raise ValueError(f"fit needs 2-D X and Y with equal rows, got {x.shape} and {y.shape}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise ValueError("training data contain NaN or inf")
-        if cfg.output == "sigmoid":
+        if self.cfg.output == "sigmoid":
             if self.y_lo is None or self.y_hi is None:
                 raise ValueError("a sigmoid output needs the bounds y_lo, y_hi")
             self.y_lo = np.asarray(self.y_lo, float)
             self.y_hi = np.asarray(self.y_hi, float)
+        return x, y
+
+    def _train_epoch(self, opt, lossf, xt, yt, order) -> float:
+        """One pass over the training rows in ``order`` in mini-batches; the mean training loss."""
+        self.net.train()
+        tot = 0.0
+        for i in range(0, len(order), self.cfg.batch_size):
+            b = order[i:i + self.cfg.batch_size].to(self.device)
+            opt.zero_grad()
+            loss = lossf(self.net(xt[b]), yt[b])
+            loss.backward()
+            opt.step()
+            tot += loss.item() * len(b)
+        return tot / max(1, len(order))
+
+    def fit(self, x: np.ndarray, y: np.ndarray) -> History:
+        """Train on ``x`` (n, n_in) -> ``y`` (n, n_out): Adam on the MSE of the standardised
+        outputs, early stopping on a validation split (the best epoch's weights kept)."""
+        cfg = self.cfg
+        x, y = self._check_data(x, y)
         self.history = History()
         self._tf = None
         torch.manual_seed(cfg.seed)
@@ -153,32 +167,21 @@ class MLPRegressor:
                  len(tr), n_val, cfg.max_epochs, cfg.patience, self.device)
         bar = Progress(cfg.max_epochs, desc=f"train {self.name}", unit="epoch", logger=log, bar=self.progress)
         for epoch in range(cfg.max_epochs):
-            self.net.train()
-            order = tr_t[torch.randperm(len(tr_t), generator=gen)]
-            tot = 0.0
-            for i in range(0, len(order), cfg.batch_size):
-                b = order[i:i + cfg.batch_size].to(self.device)
-                opt.zero_grad()
-                loss = lossf(self.net(xt[b]), yt[b])
-                loss.backward()
-                opt.step()
-                tot += loss.item() * len(b)
-            self.history.train_loss.append(tot / max(1, len(tr)))
+            losses = {"train_loss": self._train_epoch(opt, lossf, xt, yt, tr_t[torch.randperm(len(tr_t), generator=gen)])}
+            self.history.train_loss.append(losses["train_loss"])
             stop = False
             if n_val:
                 self.net.eval()
                 with torch.no_grad():
                     vl = float(lossf(self.net(xt[val]), yt[val]))
                 self.history.val_loss.append(vl)
+                losses["val_loss"] = vl
                 if vl < best - 1e-12:
                     best, best_state, wait = vl, copy.deepcopy(self.net.state_dict()), 0
                     self.history.best_epoch = epoch
                 else:
                     wait += 1
                     stop = wait >= cfg.patience
-            losses = {"train_loss": self.history.train_loss[-1]}
-            if n_val:
-                losses["val_loss"] = vl
             emit_metrics({f"curve.{self.name}.{k}": v for k, v in losses.items()}, step=epoch)
             bar.update(1, **losses)
             if stop:
@@ -188,12 +191,15 @@ class MLPRegressor:
             self.net.load_state_dict(best_state)
         self.net.eval()
         self.history.time_s = time.perf_counter() - t0
+        self._log_trained(best if n_val else None)
+        return self.history
+
+    def _log_trained(self, best: float | None) -> None:
         h = self.history
         log.info("train %s: %d epochs in %.1f s, best epoch %d, train loss %.4g, validation loss %s", self.name,
                  len(h.train_loss), h.time_s, h.best_epoch, h.train_loss[-1] if h.train_loss else float("nan"),
-                 f"{best:.4g}" if n_val else "-")
+                 f"{best:.4g}" if best is not None else "-")
         emit_metrics({f"time.train_{self.name}_s": h.time_s})
-        return self.history
 
     def _affine(self):
         """Cached float32 tensors of the input and output transforms (on the model's device)."""
@@ -227,7 +233,3 @@ class MLPRegressor:
                 "y_lo": None if self.y_lo is None else np.asarray(self.y_lo).tolist(),
                 "y_hi": None if self.y_hi is None else np.asarray(self.y_hi).tolist()}
 
-
-def stack(col) -> np.ndarray:
-    """A column of equal-length arrays (pandas) as a 2-D float array."""
-    return np.stack([np.asarray(v, float) for v in col])

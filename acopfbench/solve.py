@@ -27,19 +27,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
 
-    from .acopf import ACOPF
-    from .cases import load_case_for_cli, print_input_error
-    from .errors import InputError
+    from .cli import with_case
+    return with_case(args.case, lambda net: _solve(net, args))
 
-    net = load_case_for_cli(args.case)
-    if net is None:
-        return 2
-    try:
-        nlp = ACOPF(net)
-        res = nlp.solve(start=args.start, seed=args.seed)
-    except InputError as exc:
-        print_input_error(exc)
-        return 2
+
+def _solve(net, args) -> int:
+    """One ACOPF of ``net`` from ``args.start``: the summary printed, exit status 0 on success, else 1."""
+    from .acopf import ACOPF
+    res = ACOPF(net).solve(start=args.start, seed=args.seed)
     out = {
         **net.summary(),
         "status": res.status,
@@ -60,7 +55,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  objective {res.objective:.6f} $/h after {res.iterations} IPOPT iterations")
         print(f"  solve {1e3 * res.solve_time_s:.1f} ms (IPOPT), build {1e3 * res.build_time_s:.1f} ms")
     return 0 if res.success else 1
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -6,35 +6,26 @@ tree's dirty flag, and logs its params (the flattened config, the IPOPT options,
 dataset cache key, and the environment: ``env.*`` package versions, IPOPT and MUMPS, CPU model,
 cores, thread settings), its metrics as they are produced (training curves per epoch with their
 steps, stage times; then those of ``metrics.json``), and artifacts (resolved config, per-instance
-results, weights, logs).  A Hydra multirun is one parent run (created by :class:`SweepCallback`
-when the sweep starts; its id is kept in the sweep directory) with one child run per job; when the
-sweep ends the parent gets the sweep's summary table (``summary.csv``).  Calls are retried when
+results, weights, logs); the tags and the environment come from :mod:`acopfbench.provenance`.
+A Hydra multirun is one parent run (:mod:`acopfbench.sweeps`; its id is kept in the sweep
+directory, :data:`PARENT_FILE`) with one child run per job.  Calls are retried when
 sqlite reports a lock, so parallel jobs writing to one store lose no run.  When the store cannot be
 reached, the run still writes its own run directory, and :class:`Tracker` says so once and turns
 itself off.
 
-Interrupted runs: SIGINT (Ctrl-C) and SIGTERM (a scheduler's) raise :class:`Interrupted` in the
-main thread once :func:`install_signal_handlers` ran; the run then ends as KILLED with what it had
-finished logged, and the sweep's parent run, and any of its children left RUNNING, too.
+How one tracked job starts and ends (FINISHED, FAILED, KILLED): :mod:`acopfbench.job`.
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
-import functools
-import getpass
 import json
 import logging
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from . import __version__
-from .progress import Interrupted, install_signal_handlers, signal_received  # noqa: F401  (re-exported)
+from .provenance import environment, git_commit, git_dirty, source_tags, standard_tags  # noqa: F401  (re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -73,27 +64,6 @@ def _retry(fn, *args, tries: int = 20, **kw):
                 raise
             time.sleep(delay)
             delay = min(1.0, delay * 2)
-
-
-def _git(*args: str) -> str | None:
-    """``git <args>`` in the package's own folder (its source checkout); None outside one."""
-    try:
-        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-        return out.stdout.strip() if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def git_commit() -> str:
-    return _git("rev-parse", "HEAD") or "unknown"
-
-
-def git_dirty() -> bool | None:
-    """Whether the package's checkout has uncommitted changes to tracked files (None: not a
-    checkout, e.g. an installed wheel)."""
-    out = _git("status", "--porcelain", "--untracked-files=no")
-    return None if out is None else bool(out)
 
 
 def flatten(d, prefix: str = "") -> dict:
@@ -294,243 +264,6 @@ class Tracker:
                 _retry(self.client.set_terminated, self.run_id, status=status)
             except Exception as exc:
                 self._off(exc)
-
-
-def source_tags(entry: str = "acopfbench") -> dict:
-    """MLflow's standard tags of a run started by the command ``entry``: user, source name and type,
-    git commit (the package's checkout; absent for an installed wheel), plus the dirty flag."""
-    try:
-        user = getpass.getuser()
-    except Exception:  # no user name in a container without passwd entry
-        user = str(os.getuid())
-    tags = {"mlflow.user": user, "mlflow.source.name": entry, "mlflow.source.type": "LOCAL",
-            "acopfbench.version": __version__}
-    commit = git_commit()
-    if commit != "unknown":
-        tags["mlflow.source.git.commit"] = commit
-        tags["git_commit"] = commit
-        branch = _git("rev-parse", "--abbrev-ref", "HEAD")
-        if branch:
-            tags["mlflow.source.git.branch"] = branch
-        tags["acopfbench.git_dirty"] = str(git_dirty()).lower()
-    return tags
-
-
-def standard_tags(cfg, net_name: str | None = None) -> dict:
-    return {**source_tags(), "case": str(cfg.case), "method": str(cfg.method.name),
-            "local_frac": str(cfg.local_frac), **({"network": net_name} if net_name else {})}
-
-
-@functools.lru_cache(maxsize=1)
-def ipopt_version() -> dict:
-    """IPOPT's and MUMPS's versions as IPOPT reports them in its banner ("This is Ipopt version
-    3.14.19, running with linear solver MUMPS 5.8.2."), from a one-variable solve in a subprocess."""
-    code = ("import casadi as ca\n"
-            "x = ca.SX.sym('x')\n"
-            "s = ca.nlpsol('s', 'ipopt', {'x': x, 'f': x**2}, {'ipopt.print_level': 5, 'ipopt.sb': 'yes',"
-            " 'print_time': False, 'ipopt.max_iter': 0})\n"
-            "s(x0=1)\n")
-    try:
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                             env={**os.environ, "OMP_NUM_THREADS": "1"}).stdout
-    except (OSError, subprocess.SubprocessError):
-        return {}
-    import re
-    m = re.search(r"Ipopt version (\S+?),? running with linear solver (\w+) ?([\d.]*)", out)
-    if not m:
-        return {}
-    res = {"ipopt": m.group(1).rstrip(".,")}
-    if m.group(2):
-        res["linear_solver"] = m.group(2) + (f" {m.group(3).rstrip('.')}" if m.group(3) else "")
-    return res
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def environment() -> dict:
-    """The run's software and hardware, as ``env.*`` params: python and package versions, IPOPT
-    and its linear solver (MUMPS), CPU model, logical cores, the cores this process may use, the
-    thread settings (OMP/MKL/OpenBLAS variables, torch's intra-op threads), host and platform."""
-    from importlib.metadata import PackageNotFoundError, version
-    env = {"env.python": platform.python_version(), "env.platform": platform.platform(),
-           "env.host": platform.node(), "env.cpu": _cpu_model(), "env.cpu_count": os.cpu_count()}
-    try:
-        env["env.cpu_affinity"] = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        pass
-    for pkg in ("acopfbench", "numpy", "scipy", "pandas", "torch", "casadi", "mlflow", "hydra-core", "omegaconf",
-                "joblib", "pyarrow"):
-        try:
-            env[f"env.{pkg}"] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    for k, v in ipopt_version().items():
-        env[f"env.{k}"] = v
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        env[f"env.{var}"] = os.environ.get(var, "unset")
-    if "torch" in sys.modules:
-        env["env.torch_threads"] = sys.modules["torch"].get_num_threads()
-    return env
-
-
-try:
-    from hydra.experimental.callback import Callback
-except ImportError:  # pragma: no cover
-    Callback = object
-
-
-class SweepCallback(Callback):
-    """Hydra callback: one MLflow parent run per multirun sweep, terminated when the sweep ends
-    (with the sweep's summary table, ``summary.csv``, as its artifact); an interrupted sweep
-    (SIGINT, SIGTERM) ends it as KILLED, with any child run left RUNNING."""
-
-    def on_multirun_start(self, config, **kwargs) -> None:
-        install_signal_handlers()
-        tr = config.get("tracking")
-        if tr is None or not tr.enabled:
-            return
-        sweep_dir = Path(config.hydra.sweep.dir)
-        sweep_dir.mkdir(parents=True, exist_ok=True)
-        t = Tracker(True, tr.uri, tr.experiment, tr.get("artifact_location"))
-        rid = t.start(run_name=f"sweep {sweep_dir.name}", tags={**source_tags(),
-                                                                "acopfbench.sweep_dir": str(sweep_dir.resolve()),
-                                                                "acopfbench.kind": "sweep",
-                                                                "launcher": _launcher_name(config)})
-        if rid:
-            overrides = list(config.hydra.overrides.task)
-            t.log_params({"overrides": " ".join(overrides), **environment()})
-            (sweep_dir / PARENT_FILE).write_text(rid)
-            _open_sweep(t, sweep_dir)
-
-    def on_multirun_end(self, config, **kwargs) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        table = None
-        try:
-            table = write_summary(sweep_dir)
-        except Exception:  # the summary must not turn a finished sweep into a failed one
-            log.warning("could not write the sweep's summary", exc_info=True)
-        tr = config.get("tracking")
-        f = sweep_dir / PARENT_FILE
-        if tr is None or not tr.enabled or not f.exists():
-            return
-        t = Tracker(True, tr.uri, tr.experiment)
-        t.run_id = f.read_text().strip()
-        if t.enabled:
-            try:
-                children = t.client.search_runs([t.experiment_id], f"tags.mlflow.parentRunId = '{t.run_id}'")
-                failed = sum(r.info.status == "FAILED" for r in children)
-                t.log_metrics({"jobs": len(children), "jobs_failed": failed})
-            except Exception:
-                pass
-            if table is not None:
-                t.log_artifact(sweep_dir / SUMMARY_FILE)
-            for name in ("multirun.yaml",):
-                if (sweep_dir / name).exists():
-                    t.log_artifact(sweep_dir / name)
-        t.end("FINISHED")
-        _OPEN_SWEEPS.pop(t.run_id, None)
-
-
-def _launcher_name(config) -> str:
-    try:
-        return str(config.hydra.launcher._target_).rsplit(".", 1)[-1]
-    except Exception:
-        return "?"
-
-
-# sweeps whose parent run this process opened and has not ended: run id -> (tracker, sweep dir)
-_OPEN_SWEEPS: dict[str, tuple] = {}
-
-
-def _open_sweep(t: Tracker, sweep_dir: Path) -> None:
-    if not _OPEN_SWEEPS:
-        atexit.register(close_open_sweep, "FAILED")
-    _OPEN_SWEEPS[t.run_id] = (t, sweep_dir)
-
-
-def close_open_sweep(status: str = "KILLED") -> None:
-    """End every sweep parent run this process opened and did not end (an interrupted or crashed
-    sweep) with ``status``, and its child runs still RUNNING (jobs stopped with it) as KILLED;
-    the summary of the jobs that did finish is written and logged first."""
-    while _OPEN_SWEEPS:
-        rid, (t, sweep_dir) = _OPEN_SWEEPS.popitem()
-        try:
-            if write_summary(sweep_dir) is not None:
-                t.log_artifact(sweep_dir / SUMMARY_FILE)
-        except Exception:
-            log.debug("summary of an interrupted sweep failed", exc_info=True)
-        if t.enabled:
-            try:
-                for r in t.client.search_runs([t.experiment_id], f"tags.mlflow.parentRunId = '{rid}' "
-                                                                 f"and attributes.status = 'RUNNING'"):
-                    _retry(t.client.set_terminated, r.info.run_id, status="KILLED")
-            except Exception:
-                log.debug("could not end the children of sweep %s", rid, exc_info=True)
-        t.end(status)
-        log.warning("sweep %s ended as %s", sweep_dir, status)
-
-
-SUMMARY_COLUMNS = ["job", "case", "method", "local_frac", "seed", "cost_ratio_mean", "global_rate",
-                   "ipopt_time_median_s", "status", "run_dir"]
-
-
-def sweep_summary(sweep_dir: str | Path):
-    """One row per job directory of a sweep (job, case, method, local_frac, seed, cost ratio,
-    global rate, IPOPT median time, status), from each job's saved ``.hydra/config.yaml`` and
-    ``metrics.json``: status FINISHED (metrics written), FAILED (``error.txt``), KILLED
-    (``interrupted.txt``) or RUNNING (none of them: not finished)."""
-    import pandas as pd
-    from omegaconf import OmegaConf
-    rows = []
-    for d in sorted(Path(sweep_dir).iterdir(), key=lambda p: (len(p.name), p.name)):
-        cfg_file = d / ".hydra" / "config.yaml"
-        if not d.is_dir() or not cfg_file.exists():
-            continue
-        cfg = OmegaConf.load(cfg_file)
-        m = json.loads((d / "metrics.json").read_text()) if (d / "metrics.json").exists() else {}
-        status = ("FINISHED" if m else "FAILED" if (d / "error.txt").exists()
-                  else "KILLED" if (d / "interrupted.txt").exists() else "RUNNING")
-        rows.append({"job": d.name, "case": str(cfg.get("case")), "method": str(OmegaConf.select(cfg, "method.name")),
-                     "local_frac": cfg.get("local_frac"), "seed": cfg.get("seed"),
-                     "cost_ratio_mean": m.get("cost_ratio_mean"), "global_rate": m.get("global_rate"),
-                     "ipopt_time_median_s": m.get("ipopt_time_median_s"), "status": status, "run_dir": str(d)})
-    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
-
-
-def format_summary(df) -> str:
-    """The summary as a fixed-width text table (numbers to 4 significant digits)."""
-    if not len(df):
-        return "(no jobs)"
-    shown = df.drop(columns=["run_dir"]).copy()
-    for c in ("cost_ratio_mean", "global_rate", "ipopt_time_median_s"):
-        shown[c] = [("-" if v is None or v != v else f"{float(v):.4g}") for v in shown[c]]
-    return shown.to_string(index=False)
-
-
-def write_summary(sweep_dir: str | Path):
-    """Write ``summary.csv`` into the sweep directory and print the table (the multirun's last
-    output); returns the table, or None when the sweep has no job directories."""
-    sweep_dir = Path(sweep_dir)
-    if not sweep_dir.is_dir():
-        return None
-    df = sweep_summary(sweep_dir)
-    if not len(df):
-        return None
-    df.to_csv(sweep_dir / SUMMARY_FILE, index=False)
-    n_ok = int((df.status == "FINISHED").sum())
-    text = format_summary(df)
-    log.debug("sweep summary (%d of %d jobs finished), %s:\n%s", n_ok, len(df), sweep_dir / SUMMARY_FILE, text)
-    print(f"\nsweep {sweep_dir}: {n_ok} of {len(df)} jobs finished\n{text}\n(table: {sweep_dir / SUMMARY_FILE})",
-          flush=True)
-    return df
 
 
 def parent_run_id() -> str | None:

@@ -19,6 +19,8 @@ case_defaults:
   case22loop: {n_samples: 4000, variation: 0.01}
   case118mod: {n_samples: 1900, variation: 0.005}
   case39: {n_samples: 2000, variation: 0.01}
+# ... and those of any other network (a MATPOWER file given by path)
+other_case_defaults: {n_samples: 1000, variation: 0.01}
 
 hydra:
   run:
@@ -33,4 +35,4 @@ hydra:
     app_name: acopfbench
   callbacks:
     sweep_tracking:
-      _target_: acopfbench.tracking.SweepCallback
+      _target_: acopfbench.sweeps.SweepCallback

@@ -28,9 +28,10 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ConfigError
-from ..models import MLPRegressor, TrainConfig
+from ..config import TrainConfig
+from ..models import MLPRegressor
 from ..powerflow import PowerFlow
-from .base import Method, Prediction, col, loads_matrix
+from .base import InstanceRecord, Method, Prediction, col, loads_matrix
 
 #: Output maps of ``method.output_map``; the first is the default.
 OUTPUT_MAPS = ("labels", "bounds")
@@ -56,7 +57,7 @@ def output_interval(y: np.ndarray, lo: np.ndarray, hi: np.ndarray, output_map: s
 
 class Baker2020(Method):
     name = "baker2020"
-    uses_ipopt = False
+    kind = "power_flow"  # its final step: an AC power flow from the predicted set-points, no ACOPF
 
     def __init__(self, params: dict, ctx):
         super().__init__(params, ctx)
@@ -77,7 +78,7 @@ class Baker2020(Method):
         h = nn.fit(x, y)
         self.models = {"nn": nn}
         self.pf = PowerFlow(net)
-        self.training_info = {"n_train": int(len(x)), "val_loss": h.val_loss[h.best_epoch] if h.val_loss else np.nan,
+        self.training_info = {"n_train": int(len(x)), "val_loss": h.best_val_loss,
                               "curves": {"nn": h}, "output_map": self.output_map}
         return self.training_info
 
@@ -90,16 +91,19 @@ class Baker2020(Method):
         return Prediction(starts=[None] * len(test), inference_time_s=t_inf,
                           extra={"pg": y[:, :ng], "vg": y[:, ng:]})
 
-    def solve_instance(self, i: int, row, pred: Prediction) -> dict:
+    def solve_instance(self, i: int, row, pred: Prediction) -> InstanceRecord:
+        """The power flow from the predicted (pg, vg) of load ``i``: the predicted cost (the paper's
+        measure), the cost after the power flow and the violations; a prediction holding NaN or inf
+        is not solved (a fallback, with infinite violation)."""
         net = self.ctx.net
         pg, vg = pred.extra["pg"][i], pred.extra["vg"][i]
         rec = {"predicted_cost": net.total_cost(pg), "output_map": self.output_map}
         if not (np.all(np.isfinite(pg)) and np.all(np.isfinite(vg))):
-            rec.update(pf_converged=False, pf_cost=np.nan, max_violation=np.inf, fallback=True)
-            return rec
+            rec.update(pf_converged=False, pf_cost=np.nan, max_violation=np.inf)
+            return InstanceRecord(fallback=True, extra=rec)
         pf = self.pf.solve(pg, vg=vg, pd=row.pd, qd=row.qd)
         rec.update(pf_converged=bool(pf.converged), pf_iterations=pf.iterations, pf_time_s=pf.time_s,
                    pf_cost=net.total_cost(pf.pg) if pf.converged else np.nan,
                    max_violation=pf.max_violation if pf.converged else np.inf,
-                   fallback=False, **{f"violation_{k}": v for k, v in pf.violations.items()})
-        return rec
+                   **{f"violation_{k}": v for k, v in pf.violations.items()})
+        return InstanceRecord(extra=rec)

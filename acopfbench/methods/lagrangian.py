@@ -39,8 +39,8 @@ class LagrangianMethod(Method):
         self.models = {"nn1": nn1, "nn2": nn2}
         self.training_info = {"variant": v, "n_train_nn1": int(len(x)), "n_train_nn2": int(ok.sum()),
                               "lagrangian_failed_rows": int((~ok).sum()),
-                              "nn1_val_loss": h1.val_loss[h1.best_epoch] if h1.val_loss else np.nan,
-                              "nn2_val_loss": h2.val_loss[h2.best_epoch] if h2.val_loss else np.nan,
+                              "nn1_val_loss": h1.best_val_loss,
+                              "nn2_val_loss": h2.best_val_loss,
                               "curves": {"nn1": h1, "nn2": h2}}
         return self.training_info
 

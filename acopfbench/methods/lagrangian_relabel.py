@@ -62,7 +62,7 @@ class LagrangianRelabel(Method):
             "n_relabelled": int(len(keep)), "n_train": int(len(train)),
             "relabel_improved": int(np.sum(costs < labels * (1 - IMPROVEMENT_RTOL))),
             "relabel_cost_ratio_mean": float(np.mean(costs / labels)) if len(keep) else np.nan,
-            "val_loss": h.val_loss[h.best_epoch] if h.val_loss else np.nan,
+            "val_loss": h.best_val_loss,
             "curves": {"nn": h, **{f"alg1_{k}": v for k, v in info1["curves"].items()}},
         }
         return self.training_info

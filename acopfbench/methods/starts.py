@@ -11,7 +11,7 @@ import pandas as pd
 from ..acopf import flat_start, primal_start, warm_start
 from ..models import MLPRegressor
 from ..tolerances import IMPROVEMENT_RTOL
-from .base import Method, Prediction, col, loads_matrix
+from .base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
 
 
 class FlatStart(Method):
@@ -27,13 +27,12 @@ class FlatStart(Method):
 
 class RandomStart(Method):
     """Random Gaussian start, the paper's 39-bus comparison (:func:`acopfbench.acopf.random_start`),
-    seeded per test load as the paired baseline (:func:`acopfbench.harness.paired_random_start`)."""
+    seeded per test load as the paired baseline (:func:`acopfbench.methods.base.paired_random_start`)."""
 
     name = "random"
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
-        from ..harness import paired_random_start
         starts = [paired_random_start(self.ctx.acopf, self.ctx.seed, s) for s in test["sample"]]
         return Prediction(starts=starts, inference_time_s=time.perf_counter() - t0)
 
@@ -49,7 +48,7 @@ class RegressionStart(Method):
         nn = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn")
         h = nn.fit(x, y)
         self.models = {"nn": nn}
-        self.training_info = {"n_train": int(len(x)), "val_loss": h.val_loss[h.best_epoch] if h.val_loss else np.nan,
+        self.training_info = {"n_train": int(len(x)), "val_loss": h.best_val_loss,
                               "curves": {"nn": h}}
         return self.training_info
 
@@ -102,7 +101,7 @@ class IterativeMethod(Method):
     def predict(self, test: pd.DataFrame) -> Prediction:
         return Prediction(starts=[None] * len(test), inference_time_s=0.0)
 
-    def solve_instance(self, i: int, row, pred: Prediction) -> dict:
+    def solve_instance(self, i: int, row, pred: Prediction) -> InstanceRecord:
         nlp = self.ctx.acopf
         lag = self.ctx.lagrangian(self.params.get("variant", "faithful"))
         opts = self.ctx.ipopt_options
@@ -110,7 +109,7 @@ class IterativeMethod(Method):
         best = nlp.solve(row.pd, row.qd, start="flat", options=opts)
         t, it, rounds = best.solve_time_s, best.iterations, 0
         if not best.success:
-            return {"result": best, "ipopt_time_s": t, "ipopt_iterations": it, "rounds": 0}
+            return self._record(best, t, it, 0)
         for rounds in range(1, int(self.params.get("max_rounds", 10)) + 1):
             lr = lag.solve(best.lam_p, best.lam_q, row.pd, row.qd)
             t += lr.solve_time_s
@@ -123,4 +122,11 @@ class IterativeMethod(Method):
             if not (nxt.success and nxt.objective < best.objective * (1 - rtol)):
                 break
             best = nxt
-        return {"result": best, "ipopt_time_s": t, "ipopt_iterations": it, "rounds": rounds}
+        return self._record(best, t, it, rounds)
+
+    @staticmethod
+    def _record(best, time_s: float, iterations: int, rounds: int) -> InstanceRecord:
+        """The best solve, charged the time and iterations of every solve (its start: flat, then
+        Lagrangian minimisers; no single start a baseline could share)."""
+        return InstanceRecord(result=best, time_s=time_s, iterations=iterations, start_kind="flat",
+                              extra={"rounds": rounds})
