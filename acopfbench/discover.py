@@ -19,13 +19,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .config import DiscoveryConfig
+    d = DiscoveryConfig()  # the same defaults as the runs' data.discovery
     ap = argparse.ArgumentParser(prog="python -m acopfbench.discover", description=__doc__.splitlines()[0])
     ap.add_argument("case", help="bundled name (22, 39, 118, ...) or path to a MATPOWER .m file")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gaussian", type=int, default=20, help="number of Gaussian angle restarts")
-    ap.add_argument("--uniform", type=int, default=20, help="number of uniform angle restarts")
-    ap.add_argument("--pairs", type=int, default=0, help="number of two-cycle winding starts")
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--gaussian", type=int, default=d.n_gaussian, help="number of Gaussian angle restarts")
+    ap.add_argument("--uniform", type=int, default=d.n_uniform, help="number of uniform angle restarts")
+    ap.add_argument("--pairs", type=int, default=d.n_pairs, help="number of two-cycle winding starts")
     ap.add_argument("--double-winding", action="store_true", help="also wind +-4 pi round each cycle")
     args = ap.parse_args(argv)
 

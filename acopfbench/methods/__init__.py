@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .baker2020 import Baker2020
-from .base import Context, Method, Prediction
+from .base import Context, InstanceRecord, Method, Prediction
 from .lagrangian import LagrangianMethod
 from .lagrangian_relabel import LagrangianRelabel
 from .starts import FlatStart, IterativeMethod, OracleStart, RandomStart, RegressionStart
@@ -30,4 +30,4 @@ def get_method(name: str) -> type[Method]:
     return METHODS[name]
 
 
-__all__ = ["METHODS", "Context", "Method", "Prediction", "get_method", "UnknownMethodError"]
+__all__ = ["METHODS", "Context", "InstanceRecord", "Method", "Prediction", "get_method", "UnknownMethodError"]
