@@ -101,7 +101,7 @@ import scipy.sparse as sp
 
 from .errors import CertificateError
 from .network import Network
-from .relaxation import bus_pairs, check_convex_cost, pair_angle_limits, voltage_product_bounds
+from .wspace import bus_pairs, check_convex_cost, pair_angle_limits, voltage_product_bounds
 
 #: ``gap <= CERTIFIED_GAP`` certifies a label as globally optimal (the dataset's threshold).
 from .tolerances import CERTIFIED_GAP  # noqa: E402,F401  (re-exported)

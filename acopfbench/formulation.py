@@ -11,6 +11,13 @@ and line charging as MATPOWER models them).  The net injection of bus ``i`` into
 ``P_i(V) = sum_{l: f=i} pf_l + sum_{l: t=i} pt_l + gs_i vm_i^2`` (and ``Q_i = ... - bs_i vm_i^2``),
 and power balance (eq. 1b-1c) is ``P_i(V) + pd_i - sum_{g at i} pg_g = 0``: the sign convention of
 MATPOWER's ``g(x) = Sbus(V) + Sd - Cg Sg``, so its multiplier is the locational marginal price.
+
+Besides the expressions, the constraint templates every problem assembles from (PowerModels keeps
+them apart from the problems in the same way): the thermal rows ``|S|^2 <= rate_a^2``
+(:func:`thermal_rows`, :func:`thermal_bounds`), the angle-difference rows ``va_f - va_t``
+(:func:`angle_difference_rows`, :func:`angle_difference_limits`), the box on the free angles
+(:func:`bound_free_angles`), the polynomial cost (:func:`cost_expression`) and the measure of a
+point's constraint excess (:func:`largest_violation`).
 """
 
 from __future__ import annotations
@@ -39,8 +46,10 @@ def take(v, idx):
     return ca.reshape(v[idx.tolist()], len(idx), 1)
 
 
-def _to_dm(m: sp.spmatrix) -> ca.DM:
-    m = sp.csc_matrix(m, copy=True)
+def to_dm(m: sp.spmatrix) -> ca.DM:
+    """CasADi DM of a scipy sparse matrix, in the canonical column storage CasADi requires
+    (duplicates summed, row indices sorted within each column)."""
+    m = sp.csc_matrix(m, dtype=float, copy=True)
     m.sum_duplicates()
     m.sort_indices()
     return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data.tolist())
@@ -65,7 +74,7 @@ class ACModel:
         if not symbolic:
             return self.cft, self.ctt, self.cg
         if self._dm is None:
-            self._dm = (_to_dm(self.cft), _to_dm(self.ctt), _to_dm(self.cg))
+            self._dm = (to_dm(self.cft), to_dm(self.ctt), to_dm(self.cg))
         return self._dm
 
     def branch_flows(self, vm, va):
@@ -105,14 +114,9 @@ class ACModel:
 
     def cost(self, pg):
         """Total generation cost sum_g c_g(pg_g) ($/h), polynomial in p.u. output (eq. 1a)."""
-        coef = self.net.cost
         if not _is_symbolic(pg):
             return self.net.total_cost(pg)
-        total = ca.sum1(ca.DM(coef[:, 0]))
-        for k in range(1, coef.shape[1]):
-            if np.any(coef[:, k] != 0):
-                total = total + ca.dot(ca.DM(coef[:, k]), pg**k)
-        return total
+        return cost_expression(self.net.cost, pg)
 
     def complete_generation(self, vm, va, pd, qd):
         """pg, qg that close the power balance at (vm, va): each bus's required generation
@@ -123,6 +127,65 @@ class ACModel:
         pg = split_by_range(net.gen_bus, net.n_bus, net.pmin, net.pmax, p + pd)
         qg = split_by_range(net.gen_bus, net.n_bus, net.qmin, net.qmax, q + qd)
         return pg, qg
+
+
+def cost_expression(coef: np.ndarray, pg, constant=None):
+    """``constant + sum_k c_k' pg^k`` ($/h) for cost coefficients ``coef`` (n_gen x degree+1, $/h
+    per p.u.^k, column k the coefficient of ``pg^k``) and symbolic outputs ``pg`` (p.u.); a column
+    of zeros adds no term.  ``constant`` is the summed constant costs, by default summed in
+    CasADi's order; the SOC relaxation passes numpy's sum (its summation order since it was
+    written, kept so that its bounds stay bit-identical)."""
+    total = ca.sum1(ca.DM(coef[:, 0])) if constant is None else constant
+    for k in range(1, coef.shape[1]):
+        if np.any(coef[:, k] != 0):
+            total = total + ca.dot(ca.DM(coef[:, k]), pg**k)
+    return total
+
+
+def thermal_rows(pf, qf, pt, qt):
+    """The thermal rows ``(pf^2 + qf^2, pt^2 + qt^2)`` (p.u.^2) of the branches whose flows are
+    given (eq. 1i), bounded by :func:`thermal_bounds`."""
+    return pf ** 2 + qf ** 2, pt ** 2 + qt ** 2
+
+
+def thermal_bounds(net: Network, lim: np.ndarray):
+    """Bounds ``(lbg, ubg)`` of the rows of :func:`thermal_rows` on branches ``lim``, from end then
+    to end: ``-inf <= |S|^2 <= rate_a^2``."""
+    rate2 = net.rate_a[lim] ** 2
+    return np.full(2 * len(lim), -np.inf), np.r_[rate2, rate2]
+
+
+def angle_difference_limits(net: Network, bound: float | None = None):
+    """``(rows, lo, hi)``: the branches that get an angle-difference row and its limits (rad).
+    Without ``bound``, the angle-limited branches (MATPOWER's rule) with their own limits; with
+    it, every branch, its limits intersected with ``[-bound, bound]``."""
+    if bound is None:
+        rows = np.flatnonzero(net.has_angle_limits)
+        return rows, net.angmin[rows], net.angmax[rows]
+    return np.arange(net.n_branch), np.maximum(net.angmin, -bound), np.minimum(net.angmax, bound)
+
+
+def angle_difference_rows(va, net: Network, rows: np.ndarray):
+    """``va_f - va_t`` (rad) of branches ``rows``, a column of ``len(rows)`` entries."""
+    return take(va, net.f_bus[rows]) - take(va, net.t_bus[rows])
+
+
+def bound_free_angles(net: Network, lbx: np.ndarray, ubx: np.ndarray, i_va: slice, bounds) -> None:
+    """Box ``bounds = (lo, hi)`` (rad) on every non-reference angle, written into the variable
+    bounds ``lbx``, ``ubx`` (angles at positions ``i_va``); nothing when ``bounds`` is None."""
+    if bounds is None:
+        return
+    free = np.setdiff1d(np.arange(net.n_bus), net.ref) + i_va.start
+    lbx[free], ubx[free] = bounds
+
+
+def largest_violation(*excess) -> float:
+    """``max(0, largest entry)`` of arrays of constraint excesses (p.u., > 0 where violated); NaN
+    when any entry is NaN (a point holding NaN or inf), never 0.0 as ``max(0.0, nan)`` would give."""
+    v = np.concatenate([np.ravel(np.asarray(e, dtype=float)) for e in excess]) if excess else np.zeros(0)
+    if np.any(np.isnan(v)):
+        return float("nan")
+    return float(max(0.0, np.max(v))) if v.size else 0.0
 
 
 def split_by_range(gen_bus: np.ndarray, n_bus: int, lo: np.ndarray, hi: np.ndarray, total: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ power balance is dualised.  The reference angles stay fixed.
 
 The minimiser is found by IPOPT from one fixed, documented start, so that (load, mu) -> minimiser
 is a deterministic map (the target of the paper's second network): by default the flat start of
-:func:`acopfbench.acopf.flat_start`.  Nothing but the line limits and the periodicity of the
+:func:`acopfbench.start.flat_start`.  Nothing but the line limits and the periodicity of the
 angles bounds the angles, so the faithful problem can have minimisers whose angles wind; the
 *repairs* below are named options, off by default:
 
@@ -29,15 +29,16 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .acopf import DEFAULT_IPOPT_OPTIONS, NLPBase, Start, flat_start, make_start
-from .formulation import take
+from .acopf import ACOPF_IPOPT_OPTIONS
+from .formulation import (angle_difference_limits, angle_difference_rows, bound_free_angles, take, thermal_bounds,
+                          thermal_rows)
 from .network import Network
+from .nlp import PolarNLP
+from .start import Start, flat_start, make_start
 
 #: IPOPT options of the Lagrangian solves (a bound on iterations: a minimiser that is not found
 #: in 500 iterations is reported with IPOPT's status, never passed on as converged).
-LAGRANGIAN_IPOPT_OPTIONS: dict = dict(DEFAULT_IPOPT_OPTIONS, max_iter=500)
-
-_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+LAGRANGIAN_IPOPT_OPTIONS: dict = dict(ACOPF_IPOPT_OPTIONS, max_iter=500)
 
 #: Named variants of the Lagrangian solve.  ``faithful`` is eq. (2) as written, from the flat
 #: start, with IPOPT's defaults; the others are repairs measured beside it.
@@ -78,7 +79,7 @@ class LagrangianResult:
     options: dict = field(default_factory=dict)
 
 
-class PartialLagrangian(NLPBase):
+class PartialLagrangian(PolarNLP):
     """L_mu of one network, built once with (pd, qd, mu_p, mu_q) as parameters."""
 
     kind = "lagrangian"
@@ -100,27 +101,14 @@ class PartialLagrangian(NLPBase):
         gp, gq = m.balance(self.vm, self.va, self.pg, self.qg, self.pd_sym, self.qd_sym, flows)
         self.cost_expr = m.cost(self.pg)
         self.f = self.cost_expr + ca.dot(self.mup_sym, gp) + ca.dot(self.muq_sym, gq)
-        pf, qf, pt, qt = flows
         lim = self.lim
-        rate2 = net.rate_a[lim] ** 2
-        rows, lbg, ubg = [take(pf, lim) ** 2 + take(qf, lim) ** 2, take(pt, lim) ** 2 + take(qt, lim) ** 2], \
-            [np.full(2 * len(lim), -np.inf)], [np.r_[rate2, rate2]]
-        if angle_diff_bound is not None:
-            angl = np.arange(net.n_branch)
-            lo = np.maximum(net.angmin, -angle_diff_bound)
-            hi = np.minimum(net.angmax, angle_diff_bound)
-        else:
-            angl = self.angl
-            lo, hi = net.angmin[angl], net.angmax[angl]
-        rows.append(take(self.va, net.f_bus[angl]) - take(self.va, net.t_bus[angl]))
-        lbg.append(lo)
-        ubg.append(hi)
+        sf, st = thermal_rows(*(take(v, lim) for v in flows))
+        angl, ang_lo, ang_hi = angle_difference_limits(net, angle_diff_bound)
+        th_lo, th_hi = thermal_bounds(net, lim)
         self.n_lim, self.ang_rows = len(lim), angl
-        self.g = ca.vertcat(*rows)
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        if va_bounds is not None:
-            free = np.setdiff1d(np.arange(nb), net.ref)
-            self.lbx[free], self.ubx[free] = va_bounds
+        self.g = ca.vertcat(sf, st, angle_difference_rows(self.va, net, angl))
+        self.lbg, self.ubg = np.r_[th_lo, ang_lo], np.r_[th_hi, ang_hi]
+        bound_free_angles(net, self.lbx, self.ubx, self.i_va, va_bounds)
         self.p = ca.vertcat(self.pd_sym, self.qd_sym, self.mup_sym, self.muq_sym)
         self.nlp = {"x": self.x, "p": self.p, "f": self.f, "g": self.g}
         self._cost_fn = ca.Function("cost", [self.x], [self.cost_expr])
@@ -131,11 +119,6 @@ class PartialLagrangian(NLPBase):
         self._stationarity = ca.Function("stationarity", [self.x, self.p, lam_h, lam_x], [stat])
         self.build_time_s = time.perf_counter() - t0
         self.solver()
-
-    @property
-    def settings(self) -> dict:
-        return {"va_bounds": self.va_bounds, "angle_diff_bound": self.angle_diff_bound, "start": self.start_kind,
-                "options": self.merged_options(None)}
 
     def fixed_start(self) -> Start:
         """The one start every solve uses (``start`` option), clipped into the angle box if any."""
@@ -158,23 +141,16 @@ class PartialLagrangian(NLPBase):
         qd = self.net.qd if qd is None else qd
         p = self.params(pd, qd, mu_p, mu_q)
         st = self.fixed_start()
-        solver = self.solver(options)
-        sol = solver(x0=st.x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        stats = solver.stats()
-        x = np.asarray(sol["x"]).ravel()
-        va, vm, pg, qg = self.unpack(x)
-        status = str(stats.get("return_status", "unknown"))
-        finite = bool(np.all(np.isfinite(x)))
+        out = self.run(self.solver(options), x0=st.x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        va, vm, pg, qg = self.unpack(out.x)
         # evaluated at the returned point (IPOPT's f is 0.0 when it stops before evaluating); NaN
         # at a NaN/inf point
-        value = float(self._value_fn(x, p)) if finite else float("nan")
-        cost = float(self._cost_fn(x)) if finite else float("nan")
+        value = float(self._value_fn(out.x, p)) if out.finite else float("nan")
+        cost = float(self._cost_fn(out.x)) if out.finite else float("nan")
         return LagrangianResult(
-            status=status, success=status in _SUCCESS and finite and np.isfinite(value),
-            value=value, cost=cost,
-            vm=vm, va=va, pg=pg, qg=qg, iterations=int(stats.get("iter_count", -1)),
-            solve_time_s=float(stats.get("t_wall_total", np.nan)), start=st.kind,
-            options=self.merged_options(options),
+            status=out.status, success=out.converged and out.finite and np.isfinite(value),
+            value=value, cost=cost, vm=vm, va=va, pg=pg, qg=qg, iterations=out.iterations,
+            solve_time_s=out.solve_time_s, start=st.kind, options=self.merged_options(options),
         )
 
     def stationarity(self, x, pd, qd, mu_p, mu_q, lam_h, lam_x) -> np.ndarray:

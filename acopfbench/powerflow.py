@@ -42,9 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .acopf import largest_violation
-from .formulation import ACModel
-from .formulation import split_by_range
+from .formulation import ACModel, largest_violation, split_by_range
 from .network import Network
 
 #: ``max |F|`` (p.u.) beyond which the iteration is declared divergent and stopped.

@@ -57,7 +57,8 @@ objective is a lower bound on every ACOPF solution of the same loads (up to IPOP
 global optimum.
 
 The NLP is built once per network in CasADi SX with the loads (pd, qd) as parameters, with one IPOPT
-solver object (:class:`SOCRelaxation`); :meth:`SOCRelaxation.solve` solves it for given loads.
+solver object (:class:`SOCRelaxation`, on :class:`acopfbench.nlp.NLPBase`); :meth:`SOCRelaxation.solve`
+solves it for given loads.  The W-space data (bus pairs, limits, bounds) are in :mod:`acopfbench.wspace`.
 """
 
 from __future__ import annotations
@@ -69,15 +70,19 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .acopf import FEASIBILITY_TOL, _mid, largest_violation
-from .formulation import take
+from .formulation import cost_expression, largest_violation, take, thermal_bounds, thermal_rows, to_dm
 from .network import Network
+from .nlp import NLPBase
+from .start import mid_range
+from .tolerances import FEASIBILITY_TOL
+from .wspace import (RelaxationError, bus_pairs, check_convex_cost, half_plane_pairs, lift,  # noqa: F401
+                     lnc_pairs, pair_angle_limits, voltage_product_bounds, w_slices)
 
 #: IPOPT options for every relaxation solve unless overridden (logged with every result).  The
 #: adaptive barrier update with the objective scaled down by 100 (costs are 1e3..1e5 $/h) takes the
 #: median iteration count on loads x U(0.9, 1.1) from 84 to 21 on case39 and from 149 to 30 on
 #: case118mod (monotone barrier: 29 and 48); the bound moves by less than 1e-7 relative.
-DEFAULT_IPOPT_OPTIONS: dict = {
+SOC_IPOPT_OPTIONS: dict = {
     "tol": 1e-8,
     "constr_viol_tol": 1e-7,
     "mu_strategy": "adaptive",
@@ -88,13 +93,11 @@ DEFAULT_IPOPT_OPTIONS: dict = {
     "sb": "yes",
 }
 
-#: Only a full convergence certifies a bound: at IPOPT's "acceptable" level the dual infeasibility
-#: may be large, so the objective of the returned point can lie well above the relaxation's optimum.
-_SUCCESS_STATUSES = ("Solve_Succeeded",)
+#: The former name of :data:`SOC_IPOPT_OPTIONS` (the same dict): the dataset key reads it.
+DEFAULT_IPOPT_OPTIONS = SOC_IPOPT_OPTIONS
 
-
-class RelaxationError(ValueError):
-    """A network whose SOC relaxation is not a convex program (e.g. a non-convex cost)."""
+#: Version of the relaxation, part of the dataset key (a change relabels the certificates).
+RELAXATION_VERSION = 1
 
 
 @dataclass
@@ -135,99 +138,11 @@ def optimality_gap(f_upper: float, f_lower: float) -> float:
     return (float(f_upper) - float(f_lower)) / float(f_upper)
 
 
-def _sparse_dm(m) -> ca.DM:
-    """CasADi DM of a scipy sparse matrix, in the canonical column storage CasADi requires
-    (duplicates summed, row indices sorted within each column)."""
-    m = sp.csc_matrix(m, dtype=float)
-    m.sum_duplicates()
-    m.sort_indices()
-    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data.tolist())
-
-
-# ------------------------------------------------------------------------------------------------
-# Network data in W-space
-# ------------------------------------------------------------------------------------------------
-
-def bus_pairs(net: Network):
-    """The bus pairs of the network's branches.
-
-    Returns ``(pair_f, pair_t, branch_pair, branch_sign)``: the from and to buses of each pair
-    (n_pair,), in order of first appearance among the branches, the pair of each branch
-    (n_branch,) and +1 where the branch runs along its pair, -1 where it runs the other way."""
-    index: dict[tuple[int, int], int] = {}
-    pair_f, pair_t = [], []
-    branch_pair = np.empty(net.n_branch, dtype=int)
-    branch_sign = np.empty(net.n_branch, dtype=int)
-    for l, (f, t) in enumerate(zip(net.f_bus.tolist(), net.t_bus.tolist())):
-        if (t, f) in index:
-            branch_pair[l], branch_sign[l] = index[(t, f)], -1
-            continue
-        if (f, t) not in index:
-            index[(f, t)] = len(pair_f)
-            pair_f.append(f)
-            pair_t.append(t)
-        branch_pair[l], branch_sign[l] = index[(f, t)], 1
-    return np.array(pair_f, dtype=int), np.array(pair_t, dtype=int), branch_pair, branch_sign
-
-
-def pair_angle_limits(net: Network, branch_pair, branch_sign, n_pair):
-    """Angle-difference limits (rad) of each pair's ``angle(V_i conj(V_j))``: the intersection of
-    its branches' limits, a reversed branch's limits negated and swapped."""
-    lo_b = np.where(branch_sign > 0, net.angmin, -net.angmax)
-    hi_b = np.where(branch_sign > 0, net.angmax, -net.angmin)
-    lo = np.full(n_pair, -np.inf)
-    hi = np.full(n_pair, np.inf)
-    np.maximum.at(lo, branch_pair, lo_b)
-    np.minimum.at(hi, branch_pair, hi_b)
-    return lo, hi
-
-
-def voltage_product_bounds(vmin_f, vmax_f, vmin_t, vmax_t, angmin, angmax):
-    """Bounds (wr_min, wr_max, wi_min, wi_max) on ``wr + j wi = V_i conj(V_j)`` (p.u.^2), per pair.
-
-    PowerModels' ``ref_calc_voltage_product_bounds`` where both angle limits lie in
-    [-pi/2, pi/2]; elsewhere ``+-vmax_i vmax_j``, which the cone already implies."""
-    vv_max = vmax_f * vmax_t
-    vv_min = vmin_f * vmin_t
-    wr_min, wr_max = -vv_max.copy(), vv_max.copy()
-    wi_min, wi_max = -vv_max.copy(), vv_max.copy()
-    ok = np.isfinite(angmin) & np.isfinite(angmax) & (angmin >= -np.pi / 2) & (angmax <= np.pi / 2)
-    with np.errstate(invalid="ignore"):
-        cmin, cmax, smin, smax = np.cos(angmin), np.cos(angmax), np.sin(angmin), np.sin(angmax)
-    pos = ok & (angmin >= 0)
-    neg = ok & (angmax <= 0) & ~pos
-    mid = ok & (angmin < 0) & (angmax > 0)
-    wr_max[pos], wr_min[pos] = (vv_max * cmin)[pos], (vv_min * cmax)[pos]
-    wi_max[pos], wi_min[pos] = (vv_max * smax)[pos], (vv_min * smin)[pos]
-    wr_max[neg], wr_min[neg] = (vv_max * cmax)[neg], (vv_min * cmin)[neg]
-    wi_max[neg], wi_min[neg] = (vv_min * smax)[neg], (vv_max * smin)[neg]
-    wr_max[mid], wr_min[mid] = vv_max[mid], (vv_min * np.minimum(cmin, cmax))[mid]
-    wi_max[mid], wi_min[mid] = (vv_max * smax)[mid], (vv_max * smin)[mid]
-    return wr_min, wr_max, wi_min, wi_max
-
-
-def check_convex_cost(net: Network) -> None:
-    """Refuse costs that make the relaxation non-convex: degree above 2 or a negative quadratic
-    coefficient (raises :class:`RelaxationError` naming the generator's row in the file)."""
-    coef = net.cost
-    if coef.shape[1] > 3:
-        bad = np.flatnonzero(np.any(coef[:, 3:] != 0, axis=1))
-        if len(bad):
-            raise RelaxationError(
-                f"{net.name}: generator (mpc.gen row {net.gen_rows[bad[0]] + 1}) has a cost of degree "
-                f"{coef.shape[1] - 1}; the SOC relaxation needs convex quadratic costs")
-    if coef.shape[1] > 2 and np.any(coef[:, 2] < 0):
-        bad = np.flatnonzero(coef[:, 2] < 0)[0]
-        raise RelaxationError(
-            f"{net.name}: generator (mpc.gen row {net.gen_rows[bad] + 1}) has a negative quadratic cost "
-            f"coefficient {coef[bad, 2]:g} $/h/p.u.^2; the relaxation would be non-convex")
-
-
 # ------------------------------------------------------------------------------------------------
 # The relaxation
 # ------------------------------------------------------------------------------------------------
 
-class SOCRelaxation:
+class SOCRelaxation(NLPBase):
     """The SOC relaxation of one network, built once; :meth:`solve` solves it for given loads.
 
     Variables ``x = [w (n_bus), wr (n_pair), wi (n_pair), pg (n_gen), qg (n_gen)]`` (p.u.);
@@ -235,50 +150,78 @@ class SOCRelaxation:
     P balance (n_bus, = 0), Q balance (n_bus, = 0), thermal from and to (n_lim each,
     ``<= rate_a^2``), cone ``wr^2 + wi^2 - w_i w_j`` (n_pair, <= 0), angle half-planes
     (2 n_ang, >= 0), LNCs (2 n_lnc, >= their constants).  ``options`` are IPOPT options on top of
-    :data:`DEFAULT_IPOPT_OPTIONS`, fixed at construction (one solver object)."""
+    :data:`SOC_IPOPT_OPTIONS`, fixed at construction (one solver object)."""
 
     kind = "soc"
+    default_options = SOC_IPOPT_OPTIONS
+    #: Only a full convergence certifies a bound: at IPOPT's "acceptable" level the dual infeasibility
+    #: may be large, so the objective of the returned point can lie well above the relaxation's optimum.
+    success_statuses = ("Solve_Succeeded",)
 
     def __init__(self, net: Network, options: dict | None = None):
         t0 = time.perf_counter()
-        net.validate()
+        super().__init__(net, options)
         check_convex_cost(net)
-        self.net = net
-        self.options = dict(DEFAULT_IPOPT_OPTIONS)
-        self.options.update(options or {})
-        nb, ng, nl = net.n_bus, net.n_gen, net.n_branch
+        nb, ng = net.n_bus, net.n_gen
         pf_, pt_, bpair, bsign = bus_pairs(net)
         npair = len(pf_)
         self.nb, self.ng, self.n_pair = nb, ng, npair
         self.pair_f, self.pair_t, self.branch_pair, self.branch_sign = pf_, pt_, bpair, bsign
-        self.i_w = slice(0, nb)
-        self.i_wr = slice(nb, nb + npair)
-        self.i_wi = slice(nb + npair, nb + 2 * npair)
-        self.i_pg = slice(nb + 2 * npair, nb + 2 * npair + ng)
-        self.i_qg = slice(nb + 2 * npair + ng, nb + 2 * npair + 2 * ng)
-        self.nx = nb + 2 * npair + 2 * ng
+        self.i_w, self.i_wr, self.i_wi, self.i_pg, self.i_qg, self.nx = w_slices(nb, npair, ng)
         x = ca.SX.sym("x", self.nx)
         w, wr, wi, pg, qg = (x[s] for s in (self.i_w, self.i_wr, self.i_wi, self.i_pg, self.i_qg))
         pd = ca.SX.sym("pd", nb)
         qd = ca.SX.sym("qd", nb)
+        #: (A_pf, A_qf, A_pt, A_qt), sparse (n_branch x nx): the branch flows are ``A @ x`` (p.u.)
+        self.flow_matrices = self._flow_matrices()
+        gp, gq = self._balance_rows(x, pd, qd)
+        self.lim = np.flatnonzero(net.has_flow_limits)
+        sf, st = self._thermal_rows(x)
+        cone = wr ** 2 + wi ** 2 - take(w, pf_) * take(w, pt_)
+        lo, hi = pair_angle_limits(net, bpair, bsign, npair)
+        self.pair_angmin, self.pair_angmax = lo, hi
+        g_ang = self._half_planes(wr, wi, lo, hi)
+        c1, c2, b1, b2 = self._lifted_cuts(w, wr, wi, lo, hi)
+        self.g = ca.vertcat(gp, gq, sf, st, cone, g_ang, c1, c2)
+        na, nc = len(self.ang), len(self.lnc)
+        th_lo, th_hi = thermal_bounds(net, self.lim)
+        self.lbg = np.r_[np.zeros(2 * nb), th_lo, np.full(npair, -np.inf), np.zeros(2 * na), b1, b2]
+        self.ubg = np.r_[np.zeros(2 * nb), th_hi, np.zeros(npair), np.full(2 * na + 2 * nc, np.inf)]
+        vmin, vmax = net.vmin, net.vmax
+        wr_min, wr_max, wi_min, wi_max = voltage_product_bounds(vmin[pf_], vmax[pf_], vmin[pt_], vmax[pt_], lo, hi)
+        self.lbx = np.r_[vmin ** 2, wr_min, wi_min, net.pmin, net.qmin]
+        self.ubx = np.r_[vmax ** 2, wr_max, wi_max, net.pmax, net.qmax]
+        f = cost_expression(net.cost, pg, constant=float(np.sum(net.cost[:, 0])))
+        self.f = f if isinstance(f, ca.SX) else ca.SX(f)
+        self.x = x
+        p = ca.vertcat(pd, qd)
+        self.nlp = {"x": x, "p": p, "f": self.f, "g": self.g}
+        self._eval = ca.Function("soc_eval", [x, p], [self.f, self.g])
+        NLPBase.solver(self)  # the one solver, built now so that build and solve times stay apart
+        self.build_time_s = time.perf_counter() - t0
 
-        # branch flows, linear in x: A_.. (n_branch x nx) sparse
+    # --- construction steps ----------------------------------------------------------------------
+    def _flow_matrices(self):
+        """The W-space branch flows as sparse (n_branch x nx) matrices (module docstring)."""
+        net, nb, npair = self.net, self.nb, self.n_pair
+        nl = net.n_branch
         yff, yft, ytf, ytt = net.branch_admittances()
         l = np.arange(nl)
         col_f, col_t = net.f_bus, net.t_bus
-        col_wr, col_wi = nb + bpair, nb + npair + bpair
-        s = bsign.astype(float)
+        col_wr, col_wi = nb + self.branch_pair, nb + npair + self.branch_pair
+        s = self.branch_sign.astype(float)
 
         def lin(c_own, own_col, c_wr, c_wi):
             return sp.csr_matrix((np.r_[c_own, c_wr, c_wi], (np.r_[l, l, l], np.r_[own_col, col_wr, col_wi])),
                                  shape=(nl, self.nx))
 
-        a_pf = lin(yff.real, col_f, yft.real, s * yft.imag)
-        a_qf = lin(-yff.imag, col_f, -yft.imag, s * yft.real)
-        a_pt = lin(ytt.real, col_t, ytf.real, -s * ytf.imag)
-        a_qt = lin(-ytt.imag, col_t, -ytf.imag, -s * ytf.real)
-        #: (A_pf, A_qf, A_pt, A_qt), sparse (n_branch x nx): the branch flows are ``A @ x`` (p.u.)
-        self.flow_matrices = (a_pf, a_qf, a_pt, a_qt)
+        return (lin(yff.real, col_f, yft.real, s * yft.imag), lin(-yff.imag, col_f, -yft.imag, s * yft.real),
+                lin(ytt.real, col_t, ytf.real, -s * ytf.imag), lin(-ytt.imag, col_t, -ytf.imag, -s * ytf.real))
+
+    def _balance_rows(self, x, pd, qd):
+        """Power balance ``P(W) + pd - Cg pg`` and ``Q(W) + qd - Cg qg``, linear in ``x``."""
+        net, nb, ng = self.net, self.nb, self.ng
+        a_pf, a_qf, a_pt, a_qt = self.flow_matrices
         cf, ct, _ = net.incidence()
         ib = np.arange(nb)
         shunt_p = sp.csr_matrix((net.gs, (ib, ib)), shape=(nb, self.nx))
@@ -289,33 +232,30 @@ class SOCRelaxation:
                               shape=(nb, self.nx))
         a_p = cf.T @ a_pf + ct.T @ a_pt + shunt_p - gen_p
         a_q = cf.T @ a_qf + ct.T @ a_qt + shunt_q - gen_q
-        gp = ca.mtimes(_sparse_dm(a_p), x) + pd
-        gq = ca.mtimes(_sparse_dm(a_q), x) + qd
+        return ca.mtimes(to_dm(a_p), x) + pd, ca.mtimes(to_dm(a_q), x) + qd
 
-        lim = np.flatnonzero(net.has_flow_limits)
-        self.lim = lim
-        flows = [ca.mtimes(_sparse_dm(a[lim]), x) for a in self.flow_matrices] if len(lim) else [ca.SX(0, 1)] * 4
-        sf = flows[0] ** 2 + flows[1] ** 2
-        st = flows[2] ** 2 + flows[3] ** 2
-        rate2 = net.rate_a[lim] ** 2
+    def _thermal_rows(self, x):
+        """``pf^2 + qf^2`` and ``pt^2 + qt^2`` on the branches with a finite rate_a."""
+        lim = self.lim
+        flows = [ca.mtimes(to_dm(a[lim]), x) for a in self.flow_matrices] if len(lim) else [ca.SX(0, 1)] * 4
+        return thermal_rows(*flows)
 
-        wf, wt = take(w, pf_), take(w, pt_)
-        cone = wr ** 2 + wi ** 2 - wf * wt
-
-        # angle limits per pair
-        lo, hi = pair_angle_limits(net, bpair, bsign, npair)
-        self.pair_angmin, self.pair_angmax = lo, hi
-        ang = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= np.pi))
+    def _half_planes(self, wr, wi, lo, hi):
+        """``sin(hi) wr - cos(hi) wi >= 0`` and ``cos(lo) wi - sin(lo) wr >= 0`` on the pairs
+        :func:`acopfbench.wspace.half_plane_pairs` selects."""
+        ang = half_plane_pairs(lo, hi)
         self.ang = ang
         wr_a, wi_a = take(wr, ang), take(wi, ang)
-        g_ang = ca.vertcat(np.sin(hi[ang]) * wr_a - np.cos(hi[ang]) * wi_a,
-                           np.cos(lo[ang]) * wi_a - np.sin(lo[ang]) * wr_a)
+        return ca.vertcat(np.sin(hi[ang]) * wr_a - np.cos(hi[ang]) * wi_a,
+                          np.cos(lo[ang]) * wi_a - np.sin(lo[ang]) * wr_a)
 
-        # lifted nonlinear cuts (PowerModels' cut_complex_product_and_angle_difference)
-        vmin, vmax = net.vmin, net.vmax
-        lnc = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (lo >= -np.pi / 2) & (hi <= np.pi / 2) & (lo < hi))
+    def _lifted_cuts(self, w, wr, wi, lo, hi):
+        """The two LNCs ``c1 >= b1``, ``c2 >= b2`` of every pair :func:`acopfbench.wspace.lnc_pairs`
+        selects (PowerModels' ``cut_complex_product_and_angle_difference``)."""
+        vmin, vmax = self.net.vmin, self.net.vmax
+        lnc = lnc_pairs(lo, hi)
         self.lnc = lnc
-        i_, j_ = pf_[lnc], pt_[lnc]
+        i_, j_ = self.pair_f[lnc], self.pair_t[lnc]
         vf_lb, vf_ub, vt_lb, vt_ub = vmin[i_], vmax[i_], vmin[j_], vmax[j_]
         phi, d = 0.5 * (hi[lnc] + lo[lnc]), 0.5 * (hi[lnc] - lo[lnc])
         sfv, stv = vf_lb + vf_ub, vt_lb + vt_ub
@@ -325,42 +265,23 @@ class SOCRelaxation:
         c2 = proj - vt_lb * np.cos(d) * stv * wfl - vf_lb * np.cos(d) * sfv * wtl
         b1 = vf_ub * vt_ub * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)
         b2 = -vf_lb * vt_lb * np.cos(d) * (vf_lb * vt_lb - vf_ub * vt_ub)
+        return c1, c2, b1, b2
 
-        self.g = ca.vertcat(gp, gq, sf, st, cone, g_ang, c1, c2)
-        na, nc = len(ang), len(lnc)
-        self.lbg = np.r_[np.zeros(2 * nb), np.full(2 * len(lim) + npair, -np.inf), np.zeros(2 * na), b1, b2]
-        self.ubg = np.r_[np.zeros(2 * nb), rate2, rate2, np.zeros(npair), np.full(2 * na + 2 * nc, np.inf)]
+    @property
+    def solver(self) -> ca.Function:
+        """The one IPOPT solver of this relaxation (its options are fixed at construction)."""
+        return NLPBase.solver(self)
 
-        wr_min, wr_max, wi_min, wi_max = voltage_product_bounds(vmin[pf_], vmax[pf_], vmin[pt_], vmax[pt_], lo, hi)
-        self.lbx = np.r_[vmin ** 2, wr_min, wi_min, net.pmin, net.qmin]
-        self.ubx = np.r_[vmax ** 2, wr_max, wi_max, net.pmax, net.qmax]
-
-        coef = net.cost
-        f = float(np.sum(coef[:, 0]))
-        if coef.shape[1] > 1:
-            f = f + ca.dot(ca.DM(coef[:, 1]), pg)
-        if coef.shape[1] > 2 and np.any(coef[:, 2] != 0):
-            f = f + ca.dot(ca.DM(coef[:, 2]), pg ** 2)
-        self.f = f if isinstance(f, ca.SX) else ca.SX(f)
-        self.x = x
-        p = ca.vertcat(pd, qd)
-        self.nlp = {"x": x, "p": p, "f": self.f, "g": self.g}
-        self._eval = ca.Function("soc_eval", [x, p], [self.f, self.g])
-        self.solver = ca.nlpsol(
-            f"soc_{net.name}", "ipopt", self.nlp,
-            {"ipopt": self.options, "print_time": False, "record_time": True, "calc_lam_p": False,
-             "error_on_fail": False},
-        )
-        self.build_time_s = time.perf_counter() - t0
+    @property
+    def options(self) -> dict:
+        """The IPOPT options of that solver: :data:`SOC_IPOPT_OPTIONS` updated with the constructor's."""
+        return self.default_options
 
     # --- evaluation --------------------------------------------------------------------------
     def lift(self, vm, va, pg, qg) -> np.ndarray:
         """The point ``x`` of the relaxation that an AC point (vm p.u., va rad, pg, qg p.u.)
         maps to: ``w = vm^2``, ``wr + j wi = V_i conj(V_j)`` for each pair (i, j)."""
-        vm, va = np.asarray(vm, float), np.asarray(va, float)
-        i, j = self.pair_f, self.pair_t
-        vv, d = vm[i] * vm[j], va[i] - va[j]
-        return np.r_[vm ** 2, vv * np.cos(d), vv * np.sin(d), pg, qg].astype(float)
+        return lift(vm, va, pg, qg, self.pair_f, self.pair_t)
 
     def branch_flows(self, x):
         """(pf, qf, pt, qt) (p.u., (n_branch,) each) at the relaxation's point ``x``."""
@@ -369,7 +290,7 @@ class SOCRelaxation:
 
     def violation(self, x, pd, qd) -> float:
         """Largest violation (p.u., or p.u.^2 for the quadratic rows) of the constraints and
-        bounds at ``x``; NaN where ``x`` holds NaN or inf (:func:`acopf.largest_violation`)."""
+        bounds at ``x``; NaN where ``x`` holds NaN or inf (:func:`formulation.largest_violation`)."""
         _, g = self._eval(x, np.r_[pd, qd])
         g = np.asarray(g).ravel()
         x = np.asarray(x).ravel()
@@ -391,7 +312,7 @@ class SOCRelaxation:
         hi = np.where(np.isfinite(net.pmax), net.pmax, lo + 1.0)
         frac = np.clip((np.sum(pd) - lo.sum()) / max(float(np.sum(hi - lo)), 1e-12), 0.0, 1.0)
         x0 = np.r_[np.ones(self.nb), np.ones(self.n_pair), np.zeros(self.n_pair), lo + frac * (hi - lo),
-                   _mid(net.qmin, net.qmax)]
+                   mid_range(net.qmin, net.qmax)]
         return np.clip(x0, self.lbx, self.ubx)
 
     def loads(self, pd=None, qd=None):
@@ -405,20 +326,18 @@ class SOCRelaxation:
         ACOPF solution at these loads; NaN when IPOPT did not converge ("Solve_Succeeded") or the
         point it returned violates a constraint by more than FEASIBILITY_TOL."""
         pd, qd = self.loads(pd, qd)
-        sol = self.solver(x0=self.start(pd), p=np.r_[pd, qd], lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        stats = self.solver.stats()
-        x = np.asarray(sol["x"]).ravel()
-        status = str(stats.get("return_status", "unknown"))
-        finite = bool(np.all(np.isfinite(x))) and np.isfinite(float(sol["f"]))
+        out = self.run(self.solver, x0=self.start(pd), p=np.r_[pd, qd], lbx=self.lbx, ubx=self.ubx,
+                       lbg=self.lbg, ubg=self.ubg)
+        x = out.x
+        finite = out.finite and np.isfinite(out.f)
         viol = self.violation(x, pd, qd) if finite else float("nan")
-        success = status in _SUCCESS_STATUSES and finite and viol <= FEASIBILITY_TOL
+        success = out.converged and finite and viol <= FEASIBILITY_TOL
         w, wr, wi = x[self.i_w], x[self.i_wr], x[self.i_wi]
         cone_gap = float(np.max(w[self.pair_f] * w[self.pair_t] - wr ** 2 - wi ** 2)) if self.n_pair else 0.0
         return RelaxationResult(
-            status=status, success=success,
-            lower_bound=float(sol["f"]) if success else float("nan"),
-            iterations=int(stats.get("iter_count", -1)),
-            solve_time_s=float(stats.get("t_wall_total", np.nan)),
+            status=out.status, success=success,
+            lower_bound=out.f if success else float("nan"),
+            iterations=out.iterations, solve_time_s=out.solve_time_s,
             options=dict(self.options), case=self.net.name, build_time_s=self.build_time_s,
             max_violation=viol, max_cone_gap=cone_gap if finite else float("nan"),
             pg=x[self.i_pg], qg=x[self.i_qg], w=w,
