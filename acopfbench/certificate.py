@@ -8,7 +8,7 @@ invalid.
 
 **The relaxations.**  Variables ``x = [w (n_bus), wr (n_edge), wi (n_edge), pg (n_gen), qg (n_gen)]``
 (p.u.), with ``w_i`` standing for ``vm_i^2`` and ``wr_e + j wi_e`` for ``V_i conj(V_j)`` on an edge
-``e = (i, j)``.  The edges are the bus pairs of the branches (:func:`acopfbench.relaxation.bus_pairs`)
+``e = (i, j)``.  The edges are the bus pairs of the branches (:func:`acopfbench.wspace.bus_pairs`)
 and, for the SDP relaxation, the fill-in edges of a chordal extension.  Constraints, in the form
 ``s = b - A x in K`` (Clarabel's standard form):
 
@@ -30,7 +30,7 @@ and, for the SDP relaxation, the fill-in edges of a chordal extension.  Constrai
   in a PSD cone.  By Grone et al.'s theorem this is the full SDP relaxation ``W >= 0``; its 2 x 2
   minors on the branches are the SOC constraints, so it is at least as tight;
 * the box ``l <= x <= u``: ``w`` in ``[vmin^2, vmax^2]``, ``wr, wi`` within PowerModels' voltage
-  product bounds (:func:`acopfbench.relaxation.voltage_product_bounds`; ``+-vmax_i vmax_j`` on a
+  product bounds (:func:`acopfbench.wspace.voltage_product_bounds`; ``+-vmax_i vmax_j`` on a
   fill-in edge), ``pg``, ``qg`` within their limits.  An infinite side (none in the shipped
   cases) gives no bound (``-inf``) unless the residual of its variable is exactly 0.
 
@@ -76,8 +76,9 @@ Each margin is ~1e-13 p.u. or less, so the bound moves by a negligible amount.
 
 What the bound does not prove: that the global *label* is feasible.  ``gap = (f_global -
 f_lower) / f_global`` (:func:`acopfbench.relaxation.optimality_gap`) bounds how far the label is
-above every feasible point; the label itself is IPOPT's point, feasible to its tolerance (1e-6
-p.u. violation at most, :data:`acopfbench.acopf.FEASIBILITY_TOL`).
+above every feasible point; the label itself is IPOPT's point, feasible to its tolerance
+(``constr_viol_tol`` 1e-6; a label counts with a violation up to
+:data:`acopfbench.tolerances.FEASIBILITY_TOL`, 1e-5 p.u.).
 
 Use (built once per network, solved per load)::
 

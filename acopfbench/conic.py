@@ -189,17 +189,13 @@ class ConicRelaxation:
         self._b_static = []
         for blk in self.blocks:
             if blk.kind == "psd":
-                n = blk.dim
-                r, c = np.divmod(blk.rows, n)
-                up = r <= c
-                tri = c[up] * (c[up] + 1) // 2 + r[up]
-                scale = np.where(r[up] == c[up], 1.0, np.sqrt(2.0))
-                rows.append(offset + tri)
-                cols.append(blk.cols[up])
-                vals.append(blk.vals[up] * scale)
-                size = n * (n + 1) // 2
+                size = blk.dim * (blk.dim + 1) // 2
+                r, c, v = _psd_triangle(blk)
+                rows.append(offset + r)
+                cols.append(c)
+                vals.append(v)
                 self._b_static.append(np.zeros(size))
-                cones.append(clarabel.PSDTriangleConeT(n))
+                cones.append(clarabel.PSDTriangleConeT(blk.dim))
             else:
                 size = len(blk.b)
                 rows.append(offset + blk.rows)
@@ -320,3 +316,14 @@ class ConicRelaxation:
         unbounded in a direction the residual pushes to (:func:`acopfbench.proof.prove_bound`)."""
         return prove_bound(self.blocks, self._offsets, z, self._b(pd, qd), self.c0_terms, self.c1, self.c2,
                            self.lb, self.ub)
+
+
+def _psd_triangle(blk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A PSD block's rows in Clarabel's PSDTriangleCone order (upper triangle, column-major,
+    off-diagonal entries times sqrt 2): ``(rows, cols, vals)``."""
+    n = blk.dim
+    r, c = np.divmod(blk.rows, n)
+    up = r <= c
+    tri = c[up] * (c[up] + 1) // 2 + r[up]
+    scale = np.where(r[up] == c[up], 1.0, np.sqrt(2.0))
+    return tri, blk.cols[up], blk.vals[up] * scale

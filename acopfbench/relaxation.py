@@ -105,7 +105,7 @@ class RelaxationResult:
     """One solve of the SOC relaxation: the lower bound ($/h) and how it was obtained.
 
     ``lower_bound`` is NaN unless ``success`` (IPOPT converged and the point satisfies every
-    constraint to :data:`acopfbench.acopf.FEASIBILITY_TOL`); ``pg`` (p.u.) and ``w`` (p.u.^2)
+    constraint to :data:`acopfbench.tolerances.FEASIBILITY_TOL`); ``pg`` (p.u.) and ``w`` (p.u.^2)
     are the relaxed solution; ``max_cone_gap = max_k (w_i w_j - wr_k^2 - wi_k^2)`` (p.u.^2) is 0
     where the cone is tight on every pair (on a radial network the solution is then an AC
     solution; on a meshed one the angles must also close round each cycle)."""
