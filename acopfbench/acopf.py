@@ -56,8 +56,6 @@ ACOPF_IPOPT_OPTIONS: dict = {
     "sb": "yes",
 }
 
-#: The former name of :data:`ACOPF_IPOPT_OPTIONS` (the same dict), kept for its importers.
-DEFAULT_IPOPT_OPTIONS = ACOPF_IPOPT_OPTIONS
 
 
 def lmp_mwh(lam_p: np.ndarray, base_mva: float) -> np.ndarray:

@@ -11,21 +11,10 @@ Hydra entry points work from any working directory either way.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from .errors import InputError
 
-_ROOT = Path(__file__).resolve().parent.parent
-
-
-def config_path() -> str:
-    """The Hydra ``config_path`` of the entry points: ``<checkout>/conf`` when this package runs
-    from its source tree, else the packaged copy ``pkg://acopfbench.conf``."""
-    src = _ROOT / "conf"
-    if (_ROOT / "pyproject.toml").is_file() and (src / "config.yaml").is_file():
-        return str(src)
-    return "pkg://acopfbench.conf"
-
+from .confpath import config_path  # noqa: E402  (re-exported)
 
 CONFIG_PATH = config_path()
 
@@ -63,9 +52,15 @@ def with_case(case: str, work) -> int:
     exit status; unreadable or invalid input (any :class:`~acopfbench.errors.InputError`, from
     reading the case or from ``work``) prints one line ``error: <file:line: message>`` on stderr
     and returns status 2."""
-    from .cases import load_case, print_input_error
+    from .cases import load_case
     try:
         return work(load_case(case))
     except InputError as exc:
         print_input_error(exc)
         return EXIT_INPUT_ERROR
+
+
+def print_input_error(exc: BaseException) -> None:
+    """Print ``error: <message>`` to stderr as exactly one line (the command-line tools' report of
+    an :class:`~acopfbench.errors.InputError`, before they exit with status 2)."""
+    print("error: " + " ".join(str(exc).split("\n")).strip(), file=sys.stderr)

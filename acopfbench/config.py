@@ -84,7 +84,7 @@ class DataConfig:
 
 @dataclass
 class SolverConfig:
-    ipopt: dict[str, Any] = field(default_factory=dict)  # on top of acopf.DEFAULT_IPOPT_OPTIONS
+    ipopt: dict[str, Any] = field(default_factory=dict)  # on top of acopf.ACOPF_IPOPT_OPTIONS
     baselines: list[str] = field(default_factory=lambda: ["flat", "random"])
 
 

@@ -16,18 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import __version__, lagrangian, relaxation
-from .acopf import DEFAULT_IPOPT_OPTIONS, WARM_START_OPTIONS
+from .acopf import ACOPF_IPOPT_OPTIONS, WARM_START_OPTIONS
 from .discovery import DiscoverySettings
 from .errors import ConfigError
 from .network import Network
+from .relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
 
 #: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
 SCHEMA_VERSION = 2
-
-#: Version of the SOC relaxation behind the certificates, part of the key: raise it when the
-#: relaxation's formulation changes in a way its IPOPT options do not show (the cached lower bounds
-#: are then stale).  Version 1 is the Jabr relaxation of :class:`acopfbench.relaxation.SOCRelaxation`.
-RELAXATION_VERSION = 1
 
 
 @dataclass
@@ -41,7 +37,7 @@ class DatasetSpec:
     lagrangian_variants: tuple[str, ...] = ("faithful",)
     certificate: bool = True
     discovery: dict = field(default_factory=lambda: DiscoverySettings().as_dict())
-    acopf_options: dict = field(default_factory=lambda: dict(DEFAULT_IPOPT_OPTIONS))
+    acopf_options: dict = field(default_factory=lambda: dict(ACOPF_IPOPT_OPTIONS))
     warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
     shard_size: int = 100
 
@@ -91,7 +87,7 @@ def _hash(content: dict, n: int) -> str:
 
 
 def _relaxation_settings() -> dict:
-    return {"kind": "soc_jabr", "ipopt": relaxation.DEFAULT_IPOPT_OPTIONS, "version": RELAXATION_VERSION}
+    return {"kind": "soc_jabr", "ipopt": relaxation.SOC_IPOPT_OPTIONS, "version": RELAXATION_VERSION}
 
 
 def _jsonable(obj):

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .acopf import ACOPF, DEFAULT_IPOPT_OPTIONS
+from .acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from .cases import load_case
 from .config import TrainConfig, check_run_settings
 from .dataset import DatasetSpec, build_dataset, training_set
@@ -128,7 +128,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     })
     context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
                "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
-               "ipopt_options": {**DEFAULT_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
+               "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
                "n_samples": spec.n_samples, "variation": spec.variation}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)

@@ -93,10 +93,8 @@ SOC_IPOPT_OPTIONS: dict = {
     "sb": "yes",
 }
 
-#: The former name of :data:`SOC_IPOPT_OPTIONS` (the same dict): the dataset key reads it.
-DEFAULT_IPOPT_OPTIONS = SOC_IPOPT_OPTIONS
-
-#: Version of the relaxation, part of the dataset key (a change relabels the certificates).
+#: Version of the SOC relaxation behind the certificates, part of the dataset key: raise it when
+#: the formulation changes in a way its IPOPT options do not show (cached lower bounds are then stale).
 RELAXATION_VERSION = 1
 
 

@@ -109,7 +109,7 @@ def test_optimum_matches_pypower(path):
 
 
 def test_case197_bound_relaxation():
-    """Why DEFAULT_IPOPT_OPTIONS sets bound_relax_factor = 0: with IPOPT's default 1e-8, pglib
+    """Why ACOPF_IPOPT_OPTIONS sets bound_relax_factor = 0: with IPOPT's default 1e-8, pglib
     case197_snem's optimum is 3e-5 below PYPOWER's, because 4 generators costing ~1000-1200 $/h per
     p.u. sit 1e-8 p.u. below pmin = 0.  Without the relaxation it matches PYPOWER to 1e-5, the
     bounds hold exactly, and PYPOWER's own point is feasible for our model."""

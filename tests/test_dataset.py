@@ -301,7 +301,7 @@ def test_cache_key_changes_with_relaxation(net22, monkeypatch):
     """A changed relaxation (its IPOPT settings or its version) must not serve stale certificates."""
     spec, plain = _spec(net22), _spec(net22, certificate=False)
     key, plain_key = spec.key(), plain.key()
-    monkeypatch.setitem(relaxation.DEFAULT_IPOPT_OPTIONS, "tol", 1e-4)
+    monkeypatch.setitem(relaxation.SOC_IPOPT_OPTIONS, "tol", 1e-4)
     assert spec.key() != key
     assert plain.key() == plain_key  # without a certificate the relaxation is not part of the content
     monkeypatch.undo()

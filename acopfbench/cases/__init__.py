@@ -89,7 +89,7 @@ def case_defaults(name: str) -> dict:
     that build datasets without composing a run's config (the benchmarks)."""
     from omegaconf import OmegaConf
 
-    from ..cli import config_path
+    from ..confpath import config_path
 
     where = config_path()
     if where.startswith("pkg://"):
@@ -99,25 +99,6 @@ def case_defaults(name: str) -> dict:
         cfg = OmegaConf.load(Path(where) / "config.yaml")
     key = ALIASES.get(str(name), str(name))
     return dict(OmegaConf.to_container(cfg.case_defaults).get(key) or {})
-
-
-def print_input_error(exc: BaseException) -> None:
-    """Print ``error: <message>`` to stderr as exactly one line (the command-line tools' report of
-    an :class:`~acopfbench.errors.InputError`, before they exit with status 2)."""
-    import sys
-
-    print("error: " + " ".join(str(exc).split("\n")).strip(), file=sys.stderr)
-
-
-def load_case_for_cli(name_or_path: str) -> Network | None:
-    """:func:`load_case` for command-line tools: on unreadable input (any
-    :class:`~acopfbench.errors.InputError`) print one line ``error: <file:line: message>`` to
-    stderr and return None (the caller exits with status 2)."""
-    try:
-        return load_case(name_or_path)
-    except InputError as exc:
-        print_input_error(exc)
-        return None
 
 
 def regenerate(shared_cases: str | Path) -> list[Path]:
