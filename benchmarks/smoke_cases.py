@@ -82,9 +82,9 @@ def write_table(rows: list[dict], argv: list[str]) -> Path:
     body = [f"| {r['file']} | {r['outcome']} | {r['wall_s']:.0f} | {fmt(r.get('dataset_branches'), '{:.0f}')} | "
             f"{fmt(r.get('dataset_certified_share'))} | {fmt(r.get('global_rate'))} | "
             f"{(r.get('message') or '').replace('|', '/')} |" for r in rows]
-    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("completed", "clear error", "crash")}
+    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("completed", "clear error", "crash", "not run yet")}
     tail = ["", f"{len(rows)} networks: {counts['completed']} completed, {counts['clear error']} clear errors, "
-                f"{counts['crash']} crashes."]
+                f"{counts['crash']} crashes, {counts['not run yet']} not run yet (rerun the command: it resumes)."]
     out.write_text("\n".join(head + body + tail) + "\n")
     return out
 
@@ -97,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--timeout", type=float, default=1200)
     ap.add_argument("--fresh", action="store_true", help="forget earlier results")
+    ap.add_argument("--table-only", action="store_true",
+                    help="write the table from the results so far (the rest listed as not run yet)")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     log = OUT / "results.jsonl"
@@ -117,13 +119,16 @@ def main(argv: list[str] | None = None) -> int:
         if key in done:
             rows.append(done[key])
             continue
+        if args.table_only:
+            rows.append({"file": key, "case": path.stem, "rc": None, "outcome": "not run yet", "wall_s": 0.0})
+            continue
         row = run_one(path, args.n, args.timeout)
         with log.open("a") as fh:
             fh.write(json.dumps(row) + "\n")
         rows.append(row)
         print(f"[{k + 1}/{len(files)}] {key}: {row['outcome']} in {row['wall_s']:.0f} s"
               + (f" ({row.get('message')})" if row.get("message") else ""), flush=True)
-    print(f"table: {write_table(rows, argv)}")
+    print(f"table: {write_table(rows, [a for a in argv if a != '--table-only'])}")
     return 0 if not any(r["outcome"] == "crash" for r in rows) else 1
 
 
