@@ -41,8 +41,9 @@ from .formulation import (angle_difference_limits, angle_difference_rows, bound_
 from .formulation import largest_violation  # noqa: F401  (re-exported)
 from .network import Network
 from .nlp import IpoptOutcome, NLPBase, PolarNLP  # noqa: F401  (NLPBase re-exported)
-from .start import (NEAR_START_OPTIONS, RANDOM_START_SIGMA, WARM_START_OPTIONS, Start,  # noqa: F401  (re-exported)
-                    StartError, flat_start, make_start, primal_start, random_start, warm_start)
+from .start import (NEAR_START_OPTIONS, RANDOM_START_SIGMA, START_KINDS, WARM_START_OPTIONS, Start,  # noqa: F401
+                    StartError, default_start, flat_start, make_start, primal_start, random_start,  # noqa: F401
+                    warm_start)  # (re-exported)
 from .tolerances import FEASIBILITY_TOL  # noqa: F401  (re-exported)
 
 #: IPOPT options used for every ACOPF solve unless overridden (logged with every result).
@@ -161,7 +162,7 @@ class ACOPF(PolarNLP):
     # --- solve ---------------------------------------------------------------------------------
     def solve(self, pd=None, qd=None, start: Start | str = "flat", options: dict | None = None,
               seed: int | None = None) -> SolveResult:
-        """Solve for loads (pd, qd) (p.u.; nominal when None) from ``start`` ('flat', 'random',
+        """Solve for loads (pd, qd) (p.u.; nominal when None) from ``start`` ('flat', 'default', 'random', 'case'
         or a :class:`Start`), with IPOPT ``options`` on top of :data:`ACOPF_IPOPT_OPTIONS` and
         of those the start asks for."""
         pd, qd = self.loads(pd, qd)

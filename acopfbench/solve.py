@@ -1,6 +1,6 @@
 """Solve one ACOPF from the command line.
 
-    python -m acopfbench.solve CASE [--start flat|random|case] [--seed N] [--json]
+    python -m acopfbench.solve CASE [--start flat|default|random|case] [--seed N] [--json]
 
 CASE is a bundled name (22, 39, 118, case22loop, ...) or a path to a MATPOWER ``.m`` file.  With
 ``--json`` one JSON object is printed (case, sizes, status, success, objective, iterations, times);
@@ -22,7 +22,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m acopfbench.solve", description=__doc__.splitlines()[0])
     ap.add_argument("case", help="bundled name (22, 39, 118, ...) or path to a MATPOWER .m file")
-    ap.add_argument("--start", choices=["flat", "random", "case"], default="flat")
+    ap.add_argument("--start", choices=["flat", "default", "random", "case"], default="flat",
+                    help="flat (MATPOWER), default (IPOPT's own: bounds' midpoints), random or case")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random start")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)

@@ -1,6 +1,7 @@
 """Initial points for IPOPT on the polar AC problems (ACOPF, partial Lagrangian): the flat start,
 the random Gaussian start, starts at given voltages and primal-dual warm starts, with the IPOPT
-options each kind of start asks for.
+options each kind of start asks for, and IPOPT's own default start (``default``: every variable at
+the middle of its bounds).
 
 A builder takes the problem it starts (an :class:`acopfbench.nlp.PolarNLP`: its network, its
 ``pack`` of ``(va, vm, pg, qg)`` into ``x`` and its AC model) and returns a :class:`Start`;
@@ -28,6 +29,9 @@ WARM_START_OPTIONS: dict = {
 #: Options for a primal-only start close to the optimum: start the barrier small and push the
 #: point only slightly away from its bounds.
 NEAR_START_OPTIONS: dict = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+
+#: The start names :func:`make_start` accepts.
+START_KINDS = ("flat", "default", "random", "case")
 
 #: Standard deviations of the random Gaussian start (:func:`random_start`).
 RANDOM_START_SIGMA: dict = {"va": 0.2, "vm": 0.05, "pg_frac": 0.25, "qg_frac": 0.25}
@@ -67,6 +71,20 @@ def flat_start(nlp) -> Start:
     pg = mid_range(net.pmin, net.pmax)
     qg = mid_range(net.qmin, net.qmax)
     return Start("flat", nlp.pack(va, vm, pg, qg))
+
+
+def default_start(nlp) -> Start:
+    """IPOPT's own default start, the point it starts from without ``x0``: every variable at the
+    middle of its bounds ``[nlp.lbx, nlp.ubx]`` where both are finite (a fixed variable at its
+    value), else 0 clipped into its bounds (0 where both sides are unbounded, the finite bound
+    where 0 lies beyond it).  Reference angles are fixed, so they sit at the reference angle."""
+    lo = np.asarray(nlp.lbx, float)
+    hi = np.asarray(nlp.ubx, float)
+    both = np.isfinite(lo) & np.isfinite(hi)
+    with np.errstate(invalid="ignore"):
+        mid = 0.5 * (lo + hi)
+    x0 = np.where(both, mid, np.clip(0.0, lo, hi))
+    return Start("default", x0.astype(float))
 
 
 def random_start(nlp, seed: int, sigma: dict | None = None) -> Start:
@@ -127,13 +145,16 @@ def warm_start(result=None, options: dict | None = None, kind: str = "warm", *,
 
 
 def make_start(nlp, kind: str, seed: int | None = None, pd=None, qd=None) -> Start:
-    """The start named ``kind``: 'flat', 'random' (from ``seed``, 0 when None) or 'case' (the case
-    file's own voltages and generation, vm clipped into its bounds)."""
+    """The start named ``kind`` (:data:`START_KINDS`): 'flat', 'default' (IPOPT's own,
+    :func:`default_start`), 'random' (from ``seed``, 0 when None) or 'case' (the case file's own
+    voltages and generation, vm clipped into its bounds)."""
     if kind == "flat":
         return flat_start(nlp)
+    if kind == "default":
+        return default_start(nlp)
     if kind == "random":
         return random_start(nlp, 0 if seed is None else seed)
     if kind == "case":
         net = nlp.net
         return primal_start(nlp, np.clip(net.vm0, net.vmin, net.vmax), net.va0, net.pg0, net.qg0, kind="case")
-    raise StartError(f"unknown start {kind!r}; valid: 'flat', 'random', 'case' or a Start object")
+    raise StartError(f"unknown start {kind!r}; valid: {', '.join(repr(k) for k in START_KINDS)} or a Start object")
