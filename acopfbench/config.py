@@ -145,7 +145,8 @@ class ReportConfig:
 
 def check_run_settings(cfg, n_samples: int | None = None) -> None:
     """Refuse, before any work, settings no run can serve: ``local_frac`` outside [0, 1],
-    ``data.test_frac`` outside (0, 1), ``data.shard_size`` < 1, and (given the resolved size)
+    ``data.test_frac`` outside (0, 1), ``data.shard_size`` < 1, a ``solver.baselines`` entry that
+    is no baseline start (:data:`acopfbench.start.BASELINE_KINDS`), and (given the resolved size)
     ``data.n_samples`` too small for a training and a test split.  Raises :class:`ConfigError`
     naming the key, the value and what is expected."""
     lf = float(cfg.local_frac)
@@ -158,6 +159,11 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
     if int(cfg.data.shard_size) < 1:
         raise ConfigError(f"data.shard_size={cfg.data.shard_size}: expected an integer >= 1 "
                           "(loads per cached Parquet shard; default 100)")
+    from .start import BASELINE_KINDS
+    bad = [b for b in (cfg.solver.baselines or []) if b not in BASELINE_KINDS]
+    if bad:
+        raise ConfigError(f"solver.baselines={list(cfg.solver.baselines)}: {bad[0]!r} is no paired baseline; "
+                          f"expected a list of {', '.join(BASELINE_KINDS)}")
     if n_samples is not None:
         from .trainset import min_samples
         need = min_samples(tf)

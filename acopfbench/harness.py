@@ -3,8 +3,9 @@
 One loop over the test loads: for each, the method's final step (``Method.solve_instance``; by
 default the pre-built ACOPF from the method's start with the run's IPOPT options, a start holding
 NaN or inf replaced by the flat start and counted; see :mod:`acopfbench.methods.base`) gives one
-:class:`~acopfbench.methods.base.InstanceRecord`, and the same load is also solved from the flat
-and from the random Gaussian start with the same options, so that speed-ups are paired per load.
+:class:`~acopfbench.methods.base.InstanceRecord`, and the same load is also solved from each paired
+baseline's start (``solver.baselines``: flat and random Gaussian by default; ``default``, IPOPT's
+own start, on request) with the same options, so that speed-ups are paired per load.
 A failed solve keeps its status.
 """
 

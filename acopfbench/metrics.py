@@ -4,7 +4,9 @@ Each kind of method (``Method.kind``, :data:`KINDS`) has its metrics computed in
 ``acopf`` (the final step is an ACOPF solve: :func:`acopf_metrics`) and ``power_flow`` (predicted
 set-points recovered by an AC power flow, baker2020: :func:`power_flow_metrics`); the keys both
 share come from :func:`common_metrics`.  Every key of ``metrics.json`` is documented once, in
-:data:`KEYS` (``{b}`` stands for each paired baseline, ``flat`` and ``random``).  "Converged"
+:data:`KEYS` (``{b}`` stands for each paired baseline, ``flat``, ``default`` and ``random``).  Where both
+``flat`` and ``default`` (IPOPT's own start) were run, the speed-ups are also quoted against the
+better of the two (:func:`_best_baseline`).  "Converged"
 means IPOPT's success status and a largest violation below the feasibility tolerance
 (:attr:`acopfbench.acopf.SolveResult.success`).
 """
@@ -16,7 +18,10 @@ import pandas as pd
 
 from .tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL  # noqa: F401  (GLOBAL_RTOL re-exported)
 
-BASELINES = ("flat", "random")
+BASELINES = ("flat", "default", "random")
+
+#: The baselines the better of which ``speedup_vs_best_*`` is quoted against.
+BEST_OF = ("flat", "default")
 
 #: Every metric key, documented once.  Keys of one kind of method only say so; a key the other
 #: kind does not compute is NaN there where listed by :data:`NAN_FOR_POWER_FLOW`.
@@ -53,6 +58,14 @@ KEYS: dict[str, str] = {
     "iter_ratio_vs_{b}_median": "median over loads of {b} iterations / method iterations (at least 1) "
                                 "(vs flat: NaN for power_flow)",
     "iter_ratio_vs_{b}_mean": "mean over loads of {b} iterations / method iterations (at least 1)",
+    "best_baseline": "only where the baselines include flat and default: the one of the two with the lower "
+                     "median IPOPT time over the test loads, 'flat' or 'default' (flat on a tie; a string, in "
+                     "metrics.json only)",
+    "best_baseline_is_default": "1.0 where best_baseline is 'default', 0.0 where it is 'flat' (the same choice "
+                                "as a number, for MLflow)",
+    "speedup_vs_best_median": "median over loads of t_best / t_method, t_best the IPOPT time of best_baseline on "
+                              "the load (only where flat and default were run)",
+    "speedup_vs_best_mean": "mean over loads of t_best / t_method (as speedup_vs_best_median)",
     # --- power_flow kind (power_flow_metrics) -----------------------------------------------------
     "pf_cost_ratio_mean": "mean over converged power flows of the cost after the power flow (the slack's real "
                           "output) / global cost",
@@ -120,7 +133,21 @@ def acopf_metrics(df: pd.DataFrame) -> dict:
     for b in BASELINES:
         if f"{b}_time_s" in df:
             m.update(_paired(df, b, fg, tm, it))
+    if all(f"{b}_time_s" in df for b in BEST_OF):
+        best = _best_baseline(df)
+        tb = df[f"{best}_time_s"].to_numpy(float)
+        m["best_baseline"] = best
+        m["best_baseline_is_default"] = float(best == "default")
+        m["speedup_vs_best_median"] = _f(np.median(tb / tm)) if n else np.nan
+        m["speedup_vs_best_mean"] = _f(np.mean(tb / tm)) if n else np.nan
     return m
+
+
+def _best_baseline(df: pd.DataFrame) -> str:
+    """The one of flat and default (:data:`BEST_OF`) with the lower median IPOPT time over the
+    test loads (the first, flat, on a tie)."""
+    med = {b: float(np.median(df[f"{b}_time_s"].to_numpy(float))) for b in BEST_OF}
+    return min(BEST_OF, key=lambda b: med[b])
 
 
 def _paired(df: pd.DataFrame, b: str, fg: np.ndarray, tm: np.ndarray, it: np.ndarray) -> dict:

@@ -33,6 +33,9 @@ NEAR_START_OPTIONS: dict = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1
 #: The start names :func:`make_start` accepts.
 START_KINDS = ("flat", "default", "random", "case")
 
+#: The starts a run can pair with its method as baselines (``solver.baselines``).
+BASELINE_KINDS = ("flat", "default", "random")
+
 #: Standard deviations of the random Gaussian start (:func:`random_start`).
 RANDOM_START_SIGMA: dict = {"va": 0.2, "vm": 0.05, "pg_frac": 0.25, "qg_frac": 0.25}
 

@@ -38,6 +38,19 @@ def test_settings_no_run_can_serve_are_refused_by_key(overrides, key):
         check_run_settings(compose_cfg(overrides))
 
 
+def test_unknown_baseline_is_refused_by_key():
+    with pytest.raises(ConfigError) as e:
+        check_run_settings(compose_cfg(["solver.baselines=[flat,ipopt]"]))
+    assert "solver.baselines=['flat', 'ipopt']: 'ipopt' is no paired baseline" in str(e.value)
+    assert "expected a list of flat, default, random" in str(e.value)
+
+
+def test_default_accepted_as_baseline_and_default_baselines_unchanged():
+    check_run_settings(compose_cfg(["solver.baselines=[flat,default,random]"]))
+    assert list(compose_cfg().solver.baselines) == ["flat", "random"]
+    assert compose_cfg(["method=default"]).method.name == "default"
+
+
 @pytest.mark.parametrize("n, ok", [(0, False), (1, False), (5, False), (6, True), (400, True)])
 def test_dataset_size_needs_a_training_and_a_test_load(n, ok):
     cfg = compose_cfg([f"data.n_samples={n}"])

@@ -144,3 +144,19 @@ def test_record_columns_charge_summed_time_and_iterations(setup):
     own = InstanceRecord(result=res, start=flat_start(ctx.acopf))
     assert own.reuses(flat_start(ctx.acopf)) is res
     assert own.reuses(paired_random_start(ctx.acopf, 0, 0)) is None
+
+
+def test_default_baseline_and_method_share_ipopts_default_start(setup):
+    """``default`` as a paired baseline solves from IPOPT's own start (bounds' midpoints); the
+    ``default`` method's solve is reused by it (same point, no options)."""
+    ctx, test = setup
+    st = baseline_start(ctx.acopf, "default", ctx.seed, 10)
+    assert st.kind == "default"
+    m = get_method("default")({}, ctx)
+    df = _run(m, ctx, test, baselines=("flat", "default"))
+    assert (df["start_kind"] == "default").all()
+    assert (df["default_time_s"] == df["time_s"]).all() and (df["default_iterations"] == df["iterations"]).all()
+    assert df["success"].all() and df["default_success"].all() and df["flat_success"].all()
+    assert df["objective"].to_numpy() == pytest.approx(test["f_global"].to_numpy(), rel=1e-6)
+    with pytest.raises(ValueError, match="unknown paired baseline 'ipopt'"):
+        baseline_start(ctx.acopf, "ipopt", ctx.seed, 10)

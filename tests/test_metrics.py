@@ -145,6 +145,48 @@ def test_every_computed_key_is_documented():
     assert documented("random_global_rate") and documented("train_nn1_val_loss")
 
 
+def _with_default(default_times):
+    df = acopf_table()
+    df["default_success"] = True
+    df["default_objective"] = df["f_global"]
+    df["default_iterations"] = [30, 30, 30, 30]
+    df["default_time_s"] = default_times
+    return df
+
+
+def test_speedup_vs_best_against_default_when_its_median_is_lower():
+    """flat times [0.3, 0.5, 0.9, 0.15] (median 0.4); default [0.2, 0.25, 1.5, 0.3] (median 0.275):
+    default is the best baseline although flat is faster on two loads.  Method times incl. the
+    0.05 s inference: [0.15, 0.25, 0.45, 0.15]."""
+    m = compute(_with_default([0.2, 0.25, 1.5, 0.3]), "acopf")
+    assert m["best_baseline"] == "default" and m["best_baseline_is_default"] == 1.0
+    ratios = np.array([0.2 / 0.15, 0.25 / 0.25, 1.5 / 0.45, 0.3 / 0.15])
+    assert m["speedup_vs_best_median"] == pytest.approx(np.median(ratios), rel=REL)
+    assert m["speedup_vs_best_median"] == pytest.approx((2.0 + 0.2 / 0.15) / 2, rel=REL)
+    assert m["speedup_vs_best_mean"] == pytest.approx(ratios.mean(), rel=REL)
+    assert m["default_ipopt_time_median_s"] == pytest.approx(0.275, rel=REL)
+    assert m["speedup_vs_default_median"] == pytest.approx(m["speedup_vs_best_median"], rel=REL)
+    assert m["speedup_vs_flat_median"] == pytest.approx(np.median([2.0, 2.0, 2.0, 1.0]), rel=REL)
+    assert all(documented(k) for k in m)
+
+
+def test_speedup_vs_best_against_flat_when_its_median_is_lower_or_equal():
+    m = compute(_with_default([0.4, 0.6, 1.0, 0.2]), "acopf")  # median 0.5 > flat's 0.4
+    assert m["best_baseline"] == "flat" and m["best_baseline_is_default"] == 0.0
+    assert m["speedup_vs_best_median"] == pytest.approx(m["speedup_vs_flat_median"], rel=REL)
+    assert m["speedup_vs_best_mean"] == pytest.approx(m["speedup_vs_flat_mean"], rel=REL)
+    tie = compute(_with_default([0.3, 0.5, 0.9, 0.15][::-1]), "acopf")  # same median 0.4: flat
+    assert tie["best_baseline"] == "flat"
+
+
+def test_no_best_baseline_without_both_flat_and_default():
+    m = compute(acopf_table(), "acopf")
+    assert not any(k.startswith("speedup_vs_best") or k.startswith("best_baseline") for k in m)
+    df = _with_default([0.2, 0.25, 1.5, 0.3]).drop(columns=[c for c in acopf_table() if c.startswith("flat_")])
+    m = compute(df, "acopf")
+    assert "best_baseline" not in m and "speedup_vs_default_median" in m
+
+
 def test_unknown_kind_is_refused():
     with pytest.raises(ValueError, match="unknown method kind 'ipopt'"):
         compute(acopf_table(), "ipopt")

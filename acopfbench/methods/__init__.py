@@ -6,12 +6,13 @@ from .baker2020 import Baker2020
 from .base import Context, InstanceRecord, Method, Prediction
 from .lagrangian import LagrangianMethod
 from .lagrangian_relabel import LagrangianRelabel
-from .starts import FlatStart, IterativeMethod, OracleStart, RandomStart, RegressionStart
+from .starts import DefaultStart, FlatStart, IterativeMethod, OracleStart, RandomStart, RegressionStart
 
 METHODS: dict[str, type[Method]] = {
     "lagrangian": LagrangianMethod,
     "baker2020": Baker2020,
     "flat": FlatStart,
+    "default": DefaultStart,
     "random": RandomStart,
     "regression": RegressionStart,
     "iterative": IterativeMethod,

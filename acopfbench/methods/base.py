@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..acopf import ACOPF, SolveResult, Start, StartError, flat_start, primal_start, random_start
+from ..acopf import ACOPF, SolveResult, Start, StartError, default_start, flat_start, primal_start, random_start
+from ..start import BASELINE_KINDS
 from ..config import TrainConfig
 from ..network import Network
 
@@ -124,8 +125,15 @@ def paired_random_start(nlp, run_seed: int, sample: int) -> Start:
 
 
 def baseline_start(nlp, name: str, run_seed: int, sample: int) -> Start:
-    """The start of the paired baseline ``name`` (``flat`` or ``random``) for test load ``sample``."""
-    return flat_start(nlp) if name == "flat" else paired_random_start(nlp, run_seed, sample)
+    """The start of the paired baseline ``name`` (:data:`BASELINE_KINDS`: ``flat``, ``default``,
+    IPOPT's own, or ``random``) for test load ``sample``."""
+    if name == "flat":
+        return flat_start(nlp)
+    if name == "default":
+        return default_start(nlp)
+    if name == "random":
+        return paired_random_start(nlp, run_seed, sample)
+    raise ValueError(f"unknown paired baseline {name!r}; expected one of {', '.join(BASELINE_KINDS)}")
 
 
 class Method:

@@ -1,4 +1,4 @@
-"""Comparison starts through the same harness: flat, random, direct regression, oracle, and the
+"""Comparison starts through the same harness: flat, IPOPT's own default, random, direct regression, oracle, and the
 iterative method of Zhang and Zhang (no learning)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from ..acopf import flat_start, primal_start, warm_start
+from ..acopf import default_start, flat_start, primal_start, warm_start
 from ..models import MLPRegressor
 from ..tolerances import IMPROVEMENT_RTOL
 from .base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
@@ -22,6 +22,18 @@ class FlatStart(Method):
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
         st = flat_start(self.ctx.acopf)
+        return Prediction(starts=[st] * len(test), inference_time_s=time.perf_counter() - t0)
+
+
+class DefaultStart(Method):
+    """IPOPT's own default start, every variable at its bounds' midpoint
+    (:func:`acopfbench.acopf.default_start`)."""
+
+    name = "default"
+
+    def predict(self, test: pd.DataFrame) -> Prediction:
+        t0 = time.perf_counter()
+        st = default_start(self.ctx.acopf)
         return Prediction(starts=[st] * len(test), inference_time_s=time.perf_counter() - t0)
 
 
