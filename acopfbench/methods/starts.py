@@ -14,27 +14,30 @@ from ..tolerances import IMPROVEMENT_RTOL
 from .base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
 
 
-class FlatStart(Method):
-    """MATPOWER-style flat start (:func:`acopfbench.acopf.flat_start`)."""
+class _LoadIndependentStart(Method):
+    """A start that is the same for every test load: ``build(acopf)`` once per test set."""
 
-    name = "flat"
+    build = None  # staticmethod(acopf) -> Start
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
-        st = flat_start(self.ctx.acopf)
+        st = type(self).build(self.ctx.acopf)
         return Prediction(starts=[st] * len(test), inference_time_s=time.perf_counter() - t0)
 
 
-class DefaultStart(Method):
+class FlatStart(_LoadIndependentStart):
+    """MATPOWER-style flat start (:func:`acopfbench.acopf.flat_start`)."""
+
+    name = "flat"
+    build = staticmethod(flat_start)
+
+
+class DefaultStart(_LoadIndependentStart):
     """IPOPT's own default start, every variable at its bounds' midpoint
     (:func:`acopfbench.acopf.default_start`)."""
 
     name = "default"
-
-    def predict(self, test: pd.DataFrame) -> Prediction:
-        t0 = time.perf_counter()
-        st = default_start(self.ctx.acopf)
-        return Prediction(starts=[st] * len(test), inference_time_s=time.perf_counter() - t0)
+    build = staticmethod(default_start)
 
 
 class RandomStart(Method):
