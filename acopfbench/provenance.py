@@ -86,7 +86,8 @@ def ipopt_version() -> dict:
     return res
 
 
-def _cpu_model() -> str:
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` knows."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.lower().startswith("model name"):
@@ -102,7 +103,7 @@ def environment() -> dict:
     thread settings (OMP/MKL/OpenBLAS variables, torch's intra-op threads), host and platform."""
     from importlib.metadata import PackageNotFoundError, version
     env = {"env.python": platform.python_version(), "env.platform": platform.platform(),
-           "env.host": platform.node(), "env.cpu": _cpu_model(), "env.cpu_count": os.cpu_count()}
+           "env.host": platform.node(), "env.cpu": cpu_model(), "env.cpu_count": os.cpu_count()}
     try:
         env["env.cpu_affinity"] = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):

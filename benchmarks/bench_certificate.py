@@ -31,6 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from acopfbench.provenance import cpu_model  # noqa: E402
+
 PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"
 CASES = ["22", "39", "118", *(str(PGLIB / f"pglib_opf_{c}.m") for c in ("case5_pjm", "case30_ieee", "case118_ieee"))]
 KINDS = ["soc_ipopt", "soc", "sdp"]
@@ -82,16 +84,6 @@ def one(case: str, kind: str, n_samples: int) -> dict:
             "rss_before_mib": rss0, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _fmt(x, f):
     return "nan" if x != x else format(x, f)
 
@@ -138,7 +130,7 @@ def main() -> None:
         "# Certificates: rigorous lower bounds on the ACOPF (acopfbench.certificate)",
         "",
         f"- date: {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
-        f"- machine: `nproc` = {os.cpu_count()}, {_cpu()}; Python "
+        f"- machine: `nproc` = {os.cpu_count()}, {cpu_model()}; Python "
         f"{platform.python_version()}, Clarabel {clarabel.__version__}, CasADi {casadi.__version__}, numpy "
         f"{numpy.__version__}; OMP_NUM_THREADS={env['OMP_NUM_THREADS']}; 1-minute load average {load:.1f} at the end",
         f"- command: `{cmd}`",

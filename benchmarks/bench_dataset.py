@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -26,6 +25,7 @@ os.environ["OMP_NUM_THREADS"] = "1"
 import psutil  # noqa: E402
 
 from acopfbench.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.provenance import cpu_model  # noqa: E402
 from acopfbench.config import DataConfig  # noqa: E402
 from acopfbench.dataset import DatasetSpec, build_dataset  # noqa: E402
 
@@ -45,16 +45,6 @@ class PeakRSS(threading.Thread):
             except psutil.Error:
                 pass
             time.sleep(0.2)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main() -> int:

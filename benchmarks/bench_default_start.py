@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 from acopfbench.acopf import ACOPF, make_start  # noqa: E402
 from acopfbench.cases import load_case  # noqa: E402
 from acopfbench.dataset import sample_loads  # noqa: E402
+from acopfbench.provenance import cpu_model  # noqa: E402
 
 PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"
 CASE300 = PGLIB / "pglib_opf_case300_ieee.m"
@@ -69,14 +70,7 @@ def bench(case: str, n: int, variation: float) -> dict:
 
 
 def machine() -> str:
-    model = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    model = cpu_model()
     import casadi
     return (f"{os.cpu_count()} logical CPUs, {model}; Python {platform.python_version()}, CasADi "
             f"{casadi.__version__} (IPOPT, MUMPS), numpy {np.__version__}; OMP_NUM_THREADS=1")
@@ -119,7 +113,7 @@ def main(argv=None) -> int:
             "vm bounds symmetric about 1, pg and qg at the middle of finite bounds in both): IPOPT runs the same "
             "iterations and their time difference is timing noise, so 'faster median' there says nothing"
             if same else "")
-    missing = "" if CASE300.exists() else f"\n- pglib_opf_case300_ieee not found under $ACOPFBENCH_CASES/pglib: not run\n"
+    missing = "" if CASE300.exists() else "\n- pglib_opf_case300_ieee not found under $ACOPFBENCH_CASES/pglib: not run\n"
     text = f"""# IPOPT's default start vs the flat start (issue 12)
 
 - command: `{cmd.strip()}`

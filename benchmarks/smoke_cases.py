@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -68,7 +67,8 @@ def run_one(path: Path, n: int, timeout: float) -> dict:
 
 
 def write_table(rows: list[dict], argv: list[str]) -> Path:
-    cpu = platform.processor() or platform.machine()
+    from acopfbench.provenance import cpu_model
+    cpu = cpu_model()
     out = REPO / "benchmarks" / "RESULTS_smoke_cases.md"
     head = ["# Every shared network end to end (`method=flat`)", "",
             f"Command: `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/smoke_cases.py {' '.join(argv)}`  ",

@@ -34,6 +34,20 @@ def shared_case(rel: str | Path) -> Path:
     return path
 
 
+def shared_network(rel: str | Path):
+    """The :class:`~acopfbench.network.Network` of the shared case ``rel`` (skips where absent)."""
+    from acopfbench.network import read_network
+    return read_network(shared_case(rel))
+
+
+#: PGLib v23.07 BASELINE: case -> (AC objective $/h, SOC gap %), PowerModels + Ipopt.
+PGLIB_BASELINE = {
+    "pglib_opf_case5_pjm": (1.7552e4, 14.55),
+    "pglib_opf_case30_ieee": (8.2085e3, 18.84),
+    "pglib_opf_case118_ieee": (9.7214e4, 0.91),
+}
+
+
 def case_files(folder: Path) -> list[Path]:
     return sorted(folder.glob("*.m")) if folder.is_dir() else []
 

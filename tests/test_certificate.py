@@ -21,21 +21,10 @@ from acopfbench.certificate import (CERTIFIED_GAP, Certifier, ConicRelaxation, _
                                     chordal_cliques, suboptimality)
 from acopfbench.dataset import sample_loads
 from acopfbench.errors import CertificateError, InputError
-from acopfbench.network import read_network
 from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
 
-from .conftest import shared_case
+from .conftest import PGLIB_BASELINE, shared_network as _shared
 
-#: PGLib v23.07 BASELINE: case -> (AC objective $/h, SOC gap %), PowerModels + Ipopt.
-PGLIB_BASELINE = {
-    "pglib_opf_case5_pjm": (1.7552e4, 14.55),
-    "pglib_opf_case30_ieee": (8.2085e3, 18.84),
-    "pglib_opf_case118_ieee": (9.7214e4, 0.91),
-}
-
-
-def _shared(rel: str):
-    return read_network(shared_case(rel))
 
 
 @pytest.fixture(scope="module")
