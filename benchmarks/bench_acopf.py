@@ -1,4 +1,4 @@
-"""ACOPF speed: CasADi/IPOPT (acopfbench.acopf) against PYPOWER's runopf on the same loads.
+"""ACOPF speed: CasADi/IPOPT (acopfbench.opf.acopf) against PYPOWER's runopf on the same loads.
 
 For each case: build time of :class:`ACOPF` (NLP + default IPOPT solver), then ``--samples`` load
 vectors drawn uniformly within +-1 % per bus (one factor per bus applied to Pd and Qd, seeded),
@@ -31,9 +31,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench import matpower as mp  # noqa: E402
-from acopfbench.acopf import ACOPF  # noqa: E402
-from acopfbench.network import read_network  # noqa: E402
+from acopfbench.grid import matpower as mp  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.grid.network import read_network  # noqa: E402
 from tests.conftest import BASE_MATPOWER, PGLIB, pypower_ppc, pypower_runopf  # noqa: E402
 
 CASES = {
@@ -46,8 +46,8 @@ RSS_CASES = {"pglib_opf_case300_ieee": PGLIB / "pglib_opf_case300_ieee.m", "case
 _RSS_SNIPPET = """
 import resource, sys, psutil
 sys.path.insert(0, {root!r})
-from acopfbench.network import read_network
-from acopfbench.acopf import ACOPF
+from acopfbench.grid.network import read_network
+from acopfbench.opf.acopf import ACOPF
 proc = psutil.Process()
 out = [proc.memory_info().rss / 2**20, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024]
 m = ACOPF(read_network({path!r}))

@@ -1,9 +1,9 @@
-"""Certificates: rigorous lower bounds (acopfbench.certificate) per network and relaxation, with their cost.
+"""Certificates: rigorous lower bounds (acopfbench.certify.certificate) per network and relaxation, with their cost.
 
 For each network and relaxation (``soc``: Jabr / PowerModels SOCWR; ``sdp``: the chordal SDP
-relaxation; ``soc_ipopt``: acopfbench.relaxation's IPOPT bound, not rigorous, for comparison) one
+relaxation; ``soc_ipopt``: acopfbench.certify.relaxation's IPOPT bound, not rigorous, for comparison) one
 fresh interpreter builds the relaxation and bounds the nominal load and ``--samples`` loads of the
-dataset sampler (``acopfbench.dataset.sample_loads``, the case's default variation, seed 0); the
+dataset sampler (``acopfbench.data.dataset.sample_loads``, the case's default variation, seed 0); the
 global label of each load is the ACOPF from the flat start.  Reported: the largest gap
 ``(f_global - f_lower) / f_global`` over the loads and the nominal one, how many are certified
 (gap <= 1e-4), the build time, the median solver time (Clarabel's / IPOPT's own), the median time
@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.provenance import cpu_model  # noqa: E402
+from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 
 PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"
 CASES = ["22", "39", "118", *(str(PGLIB / f"pglib_opf_{c}.m") for c in ("case5_pjm", "case30_ieee", "case118_ieee"))]
@@ -45,10 +45,10 @@ def one(case: str, kind: str, n_samples: int) -> dict:
     import numpy as np
     import psutil
 
-    from acopfbench.acopf import ACOPF
-    from acopfbench.cases import case_defaults, load_case
-    from acopfbench.dataset import sample_loads
-    from acopfbench.relaxation import SOCRelaxation
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.grid.cases import case_defaults, load_case
+    from acopfbench.data.dataset import sample_loads
+    from acopfbench.certify.relaxation import SOCRelaxation
 
     net = load_case(case)
     ac = ACOPF(net)
@@ -62,7 +62,7 @@ def one(case: str, kind: str, n_samples: int) -> dict:
     if kind == "soc_ipopt":
         rel = SOCRelaxation(net)
     else:
-        from acopfbench.certificate import ConicRelaxation
+        from acopfbench.certify.certificate import ConicRelaxation
         rel = ConicRelaxation(net, kind)
     build = time.perf_counter() - t0
     gaps, solve_t, verify_t, statuses = [], [], [], []
@@ -127,7 +127,7 @@ def main() -> None:
     names = {"soc_ipopt": "SOC, IPOPT primal (not rigorous)", "soc": "SOC, Clarabel + proof",
              "sdp": "chordal SDP, Clarabel + proof"}
     lines = [
-        "# Certificates: rigorous lower bounds on the ACOPF (acopfbench.certificate)",
+        "# Certificates: rigorous lower bounds on the ACOPF (acopfbench.certify.certificate)",
         "",
         f"- date: {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
         f"- machine: `nproc` = {os.cpu_count()}, {cpu_model()}; Python "

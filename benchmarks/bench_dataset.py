@@ -30,10 +30,10 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import psutil  # noqa: E402
 
-from acopfbench.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.provenance import cpu_model  # noqa: E402
-from acopfbench.config import DataConfig  # noqa: E402
-from acopfbench.dataset import DatasetSpec, build_dataset  # noqa: E402
+from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.tracking.provenance import cpu_model  # noqa: E402
+from acopfbench.app.schema import DataConfig  # noqa: E402
+from acopfbench.data.dataset import DatasetSpec, build_dataset  # noqa: E402
 
 
 class PeakRSS(threading.Thread):
@@ -63,7 +63,7 @@ def compare_joint(ds, net, k: int) -> None:
     better minimiser); appended to RESULTS_dataset.md."""
     import numpy as np
 
-    from acopfbench.lagrangian import PartialLagrangian
+    from acopfbench.opf.lagrangian import PartialLagrangian
 
     joint = PartialLagrangian(net, split=False)
     sol = ds.solutions[ds.solutions.status == "ok"]

@@ -4,9 +4,9 @@
 
 For the bundled networks 22, 39, 118 and, where present, pglib_opf_case300_ieee (under
 ``$ACOPFBENCH_CASES/pglib``, default ``../shared/cases/pglib`` from the repository root), ``n``
-loads sampled +-1 % per bus (:func:`acopfbench.dataset.sample_loads`, seed 0) are solved from the
+loads sampled +-1 % per bus (:func:`acopfbench.data.dataset.sample_loads`, seed 0) are solved from the
 ``flat`` and from the ``default`` start (every variable at its bounds' midpoint,
-:func:`acopfbench.start.default_start`) under the same IPOPT options.  Reported per network:
+:func:`acopfbench.opf.start.default_start`) under the same IPOPT options.  Reported per network:
 convergence of each start, the objective gap between the two where both converged (largest
 relative gap, and loads whose optima differ by more than 1e-6 relative), the median IPOPT
 iterations and the median IPOPT time (IPOPT's own wall time; medians over all loads, a failed
@@ -30,10 +30,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.acopf import ACOPF, make_start  # noqa: E402
-from acopfbench.cases import load_case  # noqa: E402
-from acopfbench.dataset import sample_loads  # noqa: E402
-from acopfbench.provenance import cpu_model  # noqa: E402
+from acopfbench.opf.acopf import ACOPF, make_start  # noqa: E402
+from acopfbench.grid.cases import load_case  # noqa: E402
+from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 
 PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"
 CASE300 = PGLIB / "pglib_opf_case300_ieee.m"
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
 - date: {_dt.date.today().isoformat()}
 - machine: {machine()}
 - loads: {args.n} per network, +-{100 * args.variation:g} % per bus (`sample_loads`, seed 0); IPOPT options
-  `acopfbench.acopf.ACOPF_IPOPT_OPTIONS`, the same for both starts
+  `acopfbench.opf.acopf.ACOPF_IPOPT_OPTIONS`, the same for both starts
 - `flat`: MATPOWER's flat start; `default`: every variable at its bounds' midpoint, 0 where a side is
   unbounded (IPOPT's own start without x0)
 - medians over all loads (a failed solve counted with its iterations and time); IPOPT time is

@@ -33,10 +33,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.cases import load_case  # noqa: E402
-from acopfbench.discovery import discover  # noqa: E402
-from acopfbench.discover import ESCALATE_BELOW  # noqa: E402
-from acopfbench.provenance import cpu_model  # noqa: E402
+from acopfbench.grid.cases import load_case  # noqa: E402
+from acopfbench.discovery.search import discover  # noqa: E402
+from acopfbench.app.discover import ESCALATE_BELOW  # noqa: E402
+from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 
 BUKHSH = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "bukhsh"
 STATE = ROOT / "runs" / "bench_discovery"  # per-network records (ignored by git)

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from acopfbench.cases import load_case
-from acopfbench.models import MLPRegressor, TrainConfig
+from acopfbench.grid.cases import load_case
+from acopfbench.learning.models import MLPRegressor, TrainConfig
 
 
 def main() -> int:
@@ -41,8 +41,8 @@ def main() -> int:
     nn2 = MLPRegressor(cfg)
     nn2.fit(np.hstack([x, x]), rng.normal(size=(512, 2 * nb)))
 
-    from acopfbench.methods.base import Context
-    from acopfbench.methods.lagrangian import LagrangianMethod
+    from acopfbench.learning.methods.base import Context
+    from acopfbench.learning.methods.lagrangian import LagrangianMethod
     alg1 = LagrangianMethod({}, Context(net=net, acopf=None))
     alg1.models = {"nn1": nn1, "nn2": nn2}
 

@@ -8,7 +8,7 @@ those multipliers (``n = 0``) or at ``n`` sampled loads of the global branch (th
 sampler, the ACOPF continued from the nominal optimum) the faithful L_mu (eq. 2) minimised by
 
 * ``joint``: one IPOPT problem over (va, vm, pg, qg) from the flat start (the solve before the split);
-* ``split``: the default, :class:`acopfbench.lagrangian.PartialLagrangian` with ``split=True``
+* ``split``: the default, :class:`acopfbench.opf.lagrangian.PartialLagrangian` with ``split=True``
   (voltage part and generator part, each its own IPOPT problem, from the same flat start);
 * ``split_warm``: the voltage part started at the ACOPF optimum itself, with its line-limit and
   bound multipliers and IPOPT's warm-start options (at exact multipliers the optimum is a
@@ -34,12 +34,12 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
 
-from acopfbench.acopf import ACOPF, warm_start  # noqa: E402
-from acopfbench.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.dataset import sample_loads  # noqa: E402
-from acopfbench.lagrangian import PartialLagrangian  # noqa: E402
-from acopfbench.provenance import cpu_model  # noqa: E402
-from acopfbench.start import WARM_START_OPTIONS  # noqa: E402
+from acopfbench.opf.acopf import ACOPF, warm_start  # noqa: E402
+from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.opf.lagrangian import PartialLagrangian  # noqa: E402
+from acopfbench.tracking.provenance import cpu_model  # noqa: E402
+from acopfbench.opf.start import WARM_START_OPTIONS  # noqa: E402
 
 
 def split_warm(lag: PartialLagrangian, r, opts: dict):

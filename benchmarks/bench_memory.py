@@ -3,7 +3,7 @@
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_memory.py [--cases 300 500 1354 2000] [--out FILE]
 
 Each network runs in a fresh Python process (``--one CASE``): the case is read, the CasADi/IPOPT
-problem built (:class:`acopfbench.acopf.ACOPF`, timed: CasADi build), the nominal load solved from
+problem built (:class:`acopfbench.opf.acopf.ACOPF`, timed: CasADi build), the nominal load solved from
 the flat start (IPOPT's own time ``t_wall_total`` and the share of it in CasADi's function
 evaluations, ``t_wall_nlp_f/g/grad_f/jac_g/hess_l`` of ``solver.stats()``), then solved again
 with IPOPT's ``print_timing_statistics`` (its stdout captured) for the share in the linear solver
@@ -68,8 +68,8 @@ def _timing(text: str, key: str, which: str = "wall") -> float:
 
 def one(case: str) -> dict:
     """The measurements of one network (run in a fresh process)."""
-    from acopfbench.acopf import ACOPF
-    from acopfbench.cases import load_case
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.grid.cases import load_case
 
     t0 = time.perf_counter()
     net = load_case(str(CASES_DIR / FILES[case]))
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
         line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1]
         rows.append(json.loads(line[len("RESULT "):]))
         print(json.dumps(rows[-1]), flush=True)
-    from acopfbench.provenance import cpu_model
+    from acopfbench.tracking.provenance import cpu_model
     load = open("/proc/loadavg").read().split()[0] if os.path.exists("/proc/loadavg") else "n/a"
     ok = all(r["peak_rss_mb"] < LIMIT_MB for r in rows)
     text = (f"# Memory and time of one ACOPF solve at scale\n\n"

@@ -4,7 +4,7 @@ default starts and the oracle (issue 12).
     OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/bench_scale.py --case PATH \
         [--n-samples 400] [--variation 0.01] [--study-loads 20] [--tag NAME]
 
-For one network (a MATPOWER file) it runs, each through :func:`acopfbench.experiment.run_job`
+For one network (a MATPOWER file) it runs, each through :func:`acopfbench.bench.experiment.run_job`
 (dataset from the cache, ``data.lagrangian_variants=[]``, ``data.certificate=false``, discovery
 from the flat start only; ``data.test_frac`` 0.1, seed 0, so every run has the same test loads):
 
@@ -25,7 +25,7 @@ inference time; "best" is the one of flat and default with the lower median IPOP
 
 Results go to ``benchmarks/scale_results.json`` (one entry per network and tag; rerunning a
 network replaces its entry), ``benchmarks/RESULTS_scale.md`` (regenerated from all entries) and
-``reports/fig_scale_time.csv`` / ``.png`` (:func:`acopfbench.figures_scale.fig_scale_time`).
+``reports/fig_scale_time.csv`` / ``.png`` (:func:`acopfbench.reporting.scale_figure.fig_scale_time`).
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ import pandas as pd  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.acopf import WARM_START_OPTIONS, Start  # noqa: E402
-from acopfbench.duals import stack_state  # noqa: E402
+from acopfbench.opf.acopf import WARM_START_OPTIONS, Start  # noqa: E402
+from acopfbench.data.state import stack_state  # noqa: E402
 
 RESULTS_JSON = ROOT / "benchmarks" / "scale_results.json"
 RESULTS_MD = ROOT / "benchmarks" / "RESULTS_scale.md"
@@ -78,7 +78,7 @@ OPTION_SETS = {
 
 def compose(case: str, n_samples: int, variation: float, cache_dir: str, extra: list[str]):
     from hydra import compose as _compose, initialize_config_dir
-    from acopfbench.config import register
+    from acopfbench.app.schema import register
     register()
     ov = [f"case={case}", f"data.n_samples={n_samples}", f"data.variation={variation}",
           f"data.cache_dir={cache_dir}", *BASE_OVERRIDES, *extra]
@@ -118,13 +118,13 @@ def baseline_summary(base: pd.DataFrame, b: str) -> dict:
 
 def study(cfg, n_loads: int) -> list[dict]:
     """Component and option study on the first ``n_loads`` test loads (see the module docstring)."""
-    from acopfbench.acopf import ACOPF
-    from acopfbench.cases import load_case
-    from acopfbench.config import TrainConfig
-    from acopfbench.dataset import training_set
-    from acopfbench.experiment import get_dataset
-    from acopfbench.methods import Context, get_method
-    from acopfbench.methods.regression_pd import START_PRESETS
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.grid.cases import load_case
+    from acopfbench.learning.train_config import TrainConfig
+    from acopfbench.data.trainset import training_set
+    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.learning.methods import Context, get_method
+    from acopfbench.learning.methods.regression_pd import START_PRESETS
 
     net = load_case(cfg.case)
     _, ds = get_dataset(cfg, net, progress=False)
@@ -171,7 +171,7 @@ def study(cfg, n_loads: int) -> list[dict]:
 
 
 def run_network(a) -> dict:
-    from acopfbench.experiment import run_job
+    from acopfbench.bench.experiment import run_job
     out = {"case": a.case, "n_samples": a.n_samples, "variation": a.variation, "tag": a.tag, "runs": {}}
     tables = {}
     for label, (ov, with_base) in RUNS.items():
@@ -284,7 +284,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache-dir", default=str(ROOT / "runs" / "datasets"))
     ap.add_argument("--run-root", default=str(ROOT / "runs" / "bench_scale"))
     a = ap.parse_args(argv)
-    from acopfbench.provenance import cpu_model
+    from acopfbench.tracking.provenance import cpu_model
     entries = json.loads(RESULTS_JSON.read_text()) if RESULTS_JSON.exists() else []
     if a.render_only:
         RESULTS_MD.write_text(render(entries))
@@ -306,7 +306,7 @@ def main(argv=None) -> int:
 
 
 def _figure(entries: list[dict], tag: str) -> None:
-    from acopfbench.figures_scale import fig_scale_time
+    from acopfbench.reporting.scale_figure import fig_scale_time
     rows = [r for x in entries for r in x["per_load"] if x["tag"] == tag]
     if rows:
         fig_scale_time(pd.DataFrame(rows), FIG_DIR)

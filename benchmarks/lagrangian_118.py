@@ -4,7 +4,7 @@
 
 For ``n`` loads sampled +-0.5 % per bus (the dataset's sampler, seed 0) and for each solution
 branch found at nominal load (continued to the load), the partial Lagrangian (eq. 2) is minimised
-at that solution's *exact* multipliers for every variant of :data:`acopfbench.lagrangian.VARIANTS`,
+at that solution's *exact* multipliers for every variant of :data:`acopfbench.opf.lagrangian.VARIANTS`,
 and IPOPT is started on the ACOPF from the minimiser (pg, qg completed by power flow).  Reported:
 the Lagrangian's status, iterations and time; the geometry of its minimiser (largest |va|, largest
 branch angle difference |va_f - va_t|, number of fundamental cycles with a non-zero winding
@@ -25,11 +25,11 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
 
-from acopfbench.acopf import ACOPF, primal_start, warm_start  # noqa: E402
-from acopfbench.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.dataset import sample_loads  # noqa: E402
-from acopfbench.discovery import discover, fundamental_cycles  # noqa: E402
-from acopfbench.lagrangian import VARIANTS, make_lagrangian  # noqa: E402
+from acopfbench.opf.acopf import ACOPF, primal_start, warm_start  # noqa: E402
+from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
+from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.discovery.search import discover, fundamental_cycles  # noqa: E402
+from acopfbench.opf.lagrangian import VARIANTS, make_lagrangian  # noqa: E402
 
 
 def winding_count(va, cycles) -> int:

@@ -53,8 +53,8 @@ from scipy import stats  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from acopfbench.seeds import STATS, kind_of  # noqa: E402
-from acopfbench.tolerances import GLOBAL_RTOL  # noqa: E402
+from acopfbench.reporting.intervals import STATS, kind_of  # noqa: E402
+from acopfbench.core.tolerances import GLOBAL_RTOL  # noqa: E402
 
 Z = 1.96
 N_CI = 30  # experiment=ci: 300 samples, data.test_frac 0.1
@@ -137,8 +137,8 @@ def run_ci(seeds: list[int], ci_dir: Path) -> pd.DataFrame:
     """The CI points over ``seeds`` at the CI's size, resumable (a finished run is read back)."""
     from hydra import compose, initialize_config_dir
 
-    from acopfbench.config import register
-    from acopfbench.experiment import run
+    from acopfbench.app.schema import register
+    from acopfbench.bench.experiment import run
     register()
     rows = []
     for method, lf in CI_POINTS:

@@ -67,7 +67,7 @@ def run_one(path: Path, n: int, timeout: float) -> dict:
 
 
 def write_table(rows: list[dict], argv: list[str]) -> Path:
-    from acopfbench.provenance import cpu_model
+    from acopfbench.tracking.provenance import cpu_model
     cpu = cpu_model()
     out = REPO / "benchmarks" / "RESULTS_smoke_cases.md"
     head = ["# Every shared network end to end (`method=flat`)", "",

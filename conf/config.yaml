@@ -1,6 +1,6 @@
 # acopfbench primary config: `python -m acopfbench method=lagrangian case=118 local_frac=1.0`
 defaults:
-  - base_config          # structured schema (acopfbench/config.py): typos fail at start-up
+  - base_config          # structured schema (acopfbench/app/schema.py): typos fail at start-up
   - method: lagrangian   # lagrangian | baker2020 | flat | random | regression | iterative | oracle | lagrangian_relabel
   - model: mlp           # the networks' architecture and training
   - data: default        # dataset size, load variation, Lagrangian variants, certificate, cache
@@ -35,4 +35,4 @@ hydra:
     app_name: acopfbench
   callbacks:
     sweep_tracking:
-      _target_: acopfbench.sweeps.SweepCallback
+      _target_: acopfbench.tracking.sweep_parent.SweepCallback

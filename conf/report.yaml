@@ -9,7 +9,7 @@ report:
   out_dir: reports
   experiment: acopfbench
   sweep: null     # sweep parent run ids (or names, or id prefixes), comma-separated: only their runs
-  n_boot: 1000    # bootstrap replicates of every interval over seeds and test loads (acopfbench/seeds.py)
+  n_boot: 1000    # bootstrap replicates of every interval over seeds and test loads (acopfbench/reporting/intervals.py)
   level: 0.95     # the intervals' confidence level
   boot_seed: 0    # the bootstrap's seed: the same runs give the same report
 hydra:

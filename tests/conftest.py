@@ -35,8 +35,8 @@ def shared_case(rel: str | Path) -> Path:
 
 
 def shared_network(rel: str | Path):
-    """The :class:`~acopfbench.network.Network` of the shared case ``rel`` (skips where absent)."""
-    from acopfbench.network import read_network
+    """The :class:`~acopfbench.grid.network.Network` of the shared case ``rel`` (skips where absent)."""
+    from acopfbench.grid.network import read_network
     return read_network(shared_case(rel))
 
 

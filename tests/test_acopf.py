@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acopfbench import matpower as mp
-from acopfbench.acopf import (ACOPF, NEAR_START_OPTIONS, Start, StartError, flat_start, lmp_mwh,
+from acopfbench.grid import matpower as mp
+from acopfbench.opf.acopf import (ACOPF, NEAR_START_OPTIONS, Start, StartError, flat_start, lmp_mwh,
                               primal_start)
-from acopfbench.network import read_network
+from acopfbench.grid.network import read_network
 
-from .conftest import (BASE_MATPOWER, BUKHSH, MIPS_S, PGLIB, case_files, pypower_ppc, pypower_runopf,
+from tests.conftest import (BASE_MATPOWER, BUKHSH, MIPS_S, PGLIB, case_files, pypower_ppc, pypower_runopf,
                        requires_cases)
 
 pytestmark = requires_cases
@@ -290,7 +290,7 @@ def test_single_branch_network_builds_and_solves(tmp_path, extra):
     r = m.solve()
     assert r.success, r.status
     assert _rel(r.objective, WB2_OPTIMA[0]) < 1e-7
-    from acopfbench.discovery import discover
+    from acopfbench.discovery.search import discover
 
     found = [o.objective for o in discover(m.net, seed=0).optima]  # flat, random and uniform starts
     assert len(found) == 2 and all(_rel(a, b) < 1e-7 for a, b in zip(sorted(found), WB2_OPTIMA)), found
@@ -395,7 +395,7 @@ def test_ipopt_stopping_before_evaluation_reports_nan(monkeypatch):
     """NaN in a branch's r or in a cost coefficient (built past Network.validate, which refuses
     both): IPOPT stops at Invalid_Number_Detected with x = 0 and f = 0.0; the result says NaN
     where the values at that point are NaN, and never success."""
-    from acopfbench.network import Network
+    from acopfbench.grid.network import Network
 
     net = read_network(BASE_MATPOWER / "case9.m")
     monkeypatch.setattr(Network, "validate", lambda self: self)

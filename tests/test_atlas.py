@@ -1,4 +1,4 @@
-"""Tests of acopfbench/atlas.py and atlas_runs.py: the ``experiment=atlas`` grid as Hydra composes
+"""Tests of acopfbench/reporting/atlas_table.py and atlas_runs.py: the ``experiment=atlas`` grid as Hydra composes
 it (every network, method and local fraction the issue names, no machine's path), and the report
 written from synthetic runs (tables, failures, figure, the kept hand-written findings)."""
 
@@ -12,10 +12,13 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
-from acopfbench import atlas, atlas_runs as ar
-from acopfbench.errors import ConfigError
+from acopfbench.reporting import atlas_inputs as ar
+from acopfbench.app.atlas import parse_args
+from acopfbench.reporting.run_reader import latest
+from acopfbench.reporting import atlas_table as atlas
+from acopfbench.core.errors import ConfigError
 
-from .test_sweeper import CONF_DIR, compose_sweep
+from tests.test_sweeper import CONF_DIR, compose_sweep
 
 TRAINED = ("lagrangian", "lagrangian[diffbound]", "baker2020", "regression", "lagrangian_relabel")
 # the issue's table (eleven archive networks) and the bundled case39, written out independently
@@ -80,12 +83,12 @@ def test_archive_counts_are_the_issues():
 
 
 def test_parse_args_names_a_bad_key():
-    cfg = atlas.parse_args(["report.sweep=abc", "certify=false", "report.out_dir=x"])
+    cfg = parse_args(["report.sweep=abc", "certify=false", "report.out_dir=x"])
     assert cfg.report.sweep == "abc" and cfg.certify is False and cfg.report.out_dir == "x"
     with pytest.raises(ConfigError, match="reprt"):
-        atlas.parse_args(["reprt.sweep=1"])
+        parse_args(["reprt.sweep=1"])
     with pytest.raises(ConfigError, match="key=value"):
-        atlas.parse_args(["certify"])
+        parse_args(["certify"])
 
 
 def _dataset(tmp_path: Path, name: str, objectives: list[float]) -> Path:
@@ -122,7 +125,7 @@ def synthetic_runs(tmp_path) -> pd.DataFrame:
                     "speedup_vs_flat_median": 2.5, "ipopt_iter_median": 5, "flat_ipopt_iter_median": 19}),
             _run(tmp_path, 5, "case22loop", "22", "lagrangian_relabel", 1.0, status="FAILED",
                  error="DatasetError: case22loop: only 0 of 270 training samples have a strictly local solution")]
-    return ar.latest(rows)
+    return latest(rows, ar.ATLAS_KEYS)
 
 
 def test_report_from_synthetic_runs(tmp_path):
@@ -130,7 +133,7 @@ def test_report_from_synthetic_runs(tmp_path):
     out = tmp_path / "reports"
     out.mkdir()
     (out / "ATLAS.md").write_text("old\n" + atlas.KEEP_MARK + "\nhand-written: why lagrangian fails\n")
-    cfg = atlas.parse_args([f"report.out_dir={out}", "certify=false"])
+    cfg = parse_args([f"report.out_dir={out}", "certify=false"])
     path = atlas.generate(cfg, runs=runs)
     text = path.read_text()
     assert "| case22loop | 22 | 2 / 2 | 30.63 / 30.63 | not computed | 1.000 | 43, 36, 1.3 | - | 4538.80, 5929.14 | 0123456 |" in text
@@ -157,7 +160,7 @@ def test_report_from_synthetic_runs(tmp_path):
 def test_latest_run_replaces_an_earlier_one(tmp_path):
     a = _run(tmp_path, 0, "WB2", "x/WB2.m", "lagrangian", 1.0, status="FAILED", error="DatasetError: none")
     b = _run(tmp_path, 1, "WB2", "x/WB2.m", "lagrangian", 1.0, global_rate=1.0)
-    df = ar.latest([b, a])
+    df = latest([b, a], ar.ATLAS_KEYS)
     assert len(df) == 1 and df.iloc[0].status == "FINISHED"
     assert ar.metric(df, "lagrangian", 1.0, "global_rate") == 1.0
     assert np.isnan(ar.metric(df, "lagrangian", 0.0, "global_rate"))

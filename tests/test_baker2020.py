@@ -1,4 +1,4 @@
-"""Tests of acopfbench/methods/baker2020.py: the output maps of the Baker (2020) baseline.
+"""Tests of acopfbench/learning/methods/baker2020.py: the output maps of the Baker (2020) baseline.
 
 The reference is the ACOPF itself: on ``$ACOPFBENCH_CASES/bukhsh/case30loopmod.m`` (Pmax 300000 MW on
 every generator, dispatch about 95 MW) the paper's map onto [Pmin, Pmax] cannot resolve the
@@ -14,16 +14,16 @@ import pandas as pd
 import pytest
 from hydra import compose, initialize_config_dir
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.config import register
-from acopfbench.dataset import sample_loads
-from acopfbench.errors import ConfigError
-from acopfbench.methods import Context, get_method
-from acopfbench.methods.baker2020 import LABEL_MARGIN, MIN_MARGIN, OUTPUT_MAPS, output_interval
-from acopfbench.models import TrainConfig
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.app.schema import register
+from acopfbench.data.dataset import sample_loads
+from acopfbench.core.errors import ConfigError
+from acopfbench.learning.methods import Context, get_method
+from acopfbench.learning.methods.baker2020 import LABEL_MARGIN, MIN_MARGIN, OUTPUT_MAPS, output_interval
+from acopfbench.learning.models import TrainConfig
 
-from .conftest import CASES_DIR  # noqa: E402
+from tests.conftest import CASES_DIR  # noqa: E402
 
 CASE30LOOPMOD = CASES_DIR / "bukhsh" / "case30loopmod.m"
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"

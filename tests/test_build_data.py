@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from .test_solve import bad_case_files, run_cli
+from tests.test_solve import bad_case_files, run_cli
 
 
 @pytest.mark.parametrize("name", ["nan-pd", "invalid-utf8"])

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from omegaconf import OmegaConf
 
-from acopfbench.cases import case_defaults
-from acopfbench.cli import config_path
+from acopfbench.grid.cases import case_defaults
+from acopfbench.app.cli import config_path
 
 
 def test_case_defaults_read_from_the_primary_config():

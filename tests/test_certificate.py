@@ -1,8 +1,8 @@
-"""Tests of acopfbench/certificate.py: rigorous SOC and SDP lower bounds proved from Clarabel's dual.
+"""Tests of acopfbench/certify/certificate.py: rigorous SOC and SDP lower bounds proved from Clarabel's dual.
 
 References: PGLib-OPF v23.07 BASELINE table (AC objective and SOC gap of PowerModels'
 SOCWRPowerModel), the certified optima of ``$ACOPFBENCH_CASES/bukhsh/KNOWN_OPTIMA.md``, the IPOPT
-bound of acopfbench.relaxation (a second solver of the same SOC relaxation), and an independent
+bound of acopfbench.certify.relaxation (a second solver of the same SOC relaxation), and an independent
 evaluation of the proof in rational arithmetic.
 """
 
@@ -15,15 +15,15 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.certificate import (CERTIFIED_GAP, Certifier, ConicRelaxation, _into_soc, _psd_factor, certify,
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.certify.certificate import (CERTIFIED_GAP, Certifier, ConicRelaxation, _into_soc, _psd_factor, certify,
                                     chordal_cliques, suboptimality)
-from acopfbench.dataset import sample_loads
-from acopfbench.errors import CertificateError, InputError
-from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
+from acopfbench.data.dataset import sample_loads
+from acopfbench.core.errors import CertificateError, InputError
+from acopfbench.certify.relaxation import RelaxationError, SOCRelaxation, optimality_gap
 
-from .conftest import PGLIB_BASELINE, shared_network as _shared
+from tests.conftest import PGLIB_BASELINE, shared_network as _shared
 
 
 

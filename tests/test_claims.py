@@ -1,4 +1,4 @@
-"""Tests of acopfbench/claims.py: the verdicts read the intervals, a missing point is said so."""
+"""Tests of acopfbench/reporting/claims.py: the verdicts read the intervals, a missing point is said so."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from acopfbench.claims import CLAIMS, Claim, claim_lines, claims_section, verdict
+from acopfbench.reporting.claims import CLAIMS, Claim, claim_lines, claims_section, verdict
 
 
 def _pts(method, vals, lo=None, hi=None, n=5, case="case22loop"):

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/cli.py and the ``acopfbench`` entry point's shell integration: the configs
+"""Tests of acopfbench/app/cli.py and the ``acopfbench`` entry point's shell integration: the configs
 found from the source checkout, Hydra's help and shell completion named for the application, and
 ``--cfg job`` composing without running anything."""
 
@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from acopfbench import cli
+from acopfbench.app import cli
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/config.py and the Hydra configuration in conf/: the real primary config is
+"""Tests of acopfbench/app/schema.py and the Hydra configuration in conf/: the real primary config is
 composed against the structured schema, and a wrong key, type or group option fails at
 composition (in the API and through the CLI), before any dataset is built or any solve is run."""
 
@@ -14,8 +14,8 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
-from acopfbench.config import register
-from acopfbench.methods import METHODS
+from acopfbench.app.schema import register
+from acopfbench.learning.methods import METHODS
 
 REPO = Path(__file__).resolve().parents[1]
 CONF_DIR = REPO / "conf"
@@ -57,7 +57,7 @@ def test_integer_looking_case_composes_as_a_string(value, expected):
 
 
 def test_case_118_resolves_to_the_bundled_network():
-    from acopfbench.cases import load_case
+    from acopfbench.grid.cases import load_case
     net = load_case(compose_cfg(["case=118"]).case)
     assert net.name == "case118mod" and net.n_bus == 118
 
@@ -134,8 +134,8 @@ def test_ci_experiment_holds_only_its_differences():
 
 
 def test_paper_experiment_grid_points():
-    from acopfbench.__main__ import _apply_grid_point
-    from acopfbench.cases import load_case
+    from tests.gridpoint import _apply_grid_point
+    from acopfbench.grid.cases import load_case
     cfg = compose_cfg(["experiment=paper"])
     assert len(cfg.grid) == 20
     for point in cfg.grid:

@@ -25,16 +25,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-import acopfbench.dataset as dataset
-import acopfbench.dataspec as dataspec
-import acopfbench.labelling as labelling
-import acopfbench.relaxation as relaxation
-from acopfbench.acopf import warm_start
-from acopfbench.cases import load_case
-from acopfbench.dataset import (Branch, DatasetSpec, DatasetStore, LabelledDataset, build_dataset, check_split,
-                                label_samples, lagrangian_targets, sample_loads, training_set)
-from acopfbench.errors import CacheIntegrityError, ConfigError, DatasetError
-from acopfbench.store import MANIFEST
+import acopfbench.data.dataset as dataset
+import acopfbench.data.spec as dataspec
+import acopfbench.data.labelling as labelling
+import acopfbench.certify.relaxation as relaxation
+from acopfbench.opf.acopf import warm_start
+from acopfbench.grid.cases import load_case
+from acopfbench.data import (Branch, DatasetSpec, DatasetStore, LabelledDataset, build_dataset, check_split,
+                             label_samples, lagrangian_targets, sample_loads, training_set)
+from acopfbench.core.errors import CacheIntegrityError, ConfigError, DatasetError
+from acopfbench.data.store import MANIFEST
 
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
 N, SHARD = 20, 10
@@ -290,7 +290,7 @@ def test_cache_key(net22):
 
 
 def test_cache_key_changes_with_lagrangian_options(net22, monkeypatch):
-    from acopfbench import lagrangian
+    from acopfbench.opf import lagrangian
     spec = _spec(net22)
     key, vkey = spec.key(), spec.variant_key("faithful")
     monkeypatch.setitem(lagrangian.LAGRANGIAN_IPOPT_OPTIONS, "tol", 1e-4)
@@ -464,7 +464,7 @@ def test_training_set_reproducible_with_seed(built):
 
 @pytest.mark.parametrize("bad", [-0.01, 1.01])
 def test_training_set_local_frac_out_of_range(built, bad):
-    with pytest.raises(ValueError, match="local_frac must be in"):
+    with pytest.raises(ConfigError, match=rf"local_frac={bad}: expected a share in \[0, 1\]"):
         training_set(built.ds, bad)
 
 
@@ -691,7 +691,7 @@ def test_verified_read_refuses_altered_bytes(built, cache_copy):
 def _compose(tmp, *overrides):
     from hydra import compose, initialize_config_dir
 
-    from acopfbench.config import register
+    from acopfbench.app.schema import register
     register()
     conf = Path(__file__).resolve().parent.parent / "conf"
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
@@ -703,7 +703,7 @@ def test_run_metrics_unchanged_by_corrupted_cache(tmp_path, caplog):
     """End to end (experiment.run, method=flat, 22-bus, 40 samples): a cache whose samples shards
     were rewritten with f_global * 0.97 is rebuilt and the run's metrics equal the clean run's; a
     read-only copy of the corrupted cache stops the run naming the file."""
-    from acopfbench.experiment import run
+    from acopfbench.bench.experiment import run
     cfg = _compose(tmp_path, "method=flat", "case=22", "data.n_samples=40", "data.shard_size=20")
     clean = run(cfg, tmp_path / "clean", progress=False)
     assert clean["cost_ratio_mean"] == pytest.approx(1.0, abs=1e-6) and clean["global_rate"] == 1.0
@@ -776,7 +776,7 @@ def test_two_concurrent_build_processes(tmp_path, n, extra, hold):
     """Two build_data processes started together on one empty cache both exit 0, and the files
     equal a single build's (timing columns aside).  With ``hold`` the test holds the dataset
     folder's lock until both processes wait for it, so that they surely contend."""
-    from acopfbench.experiment import dataset_spec, get_dataset
+    from acopfbench.bench.experiment import dataset_spec, get_dataset
     cfg = _compose(tmp_path / "single", "case=22", f"data.n_samples={n}", *extra)
     spec = dataset_spec(cfg, load_case("22"))
     shared = tmp_path / "shared" / f"{spec.net.name}-{spec.key()}"
@@ -898,7 +898,7 @@ def test_spec_rejects_degenerate_sizes(net22, monkeypatch, key, value):
 @pytest.mark.parametrize("override,key", [("data.n_samples=0", "data.n_samples"),
                                           ("data.shard_size=0", "data.shard_size")])
 def test_run_config_with_degenerate_size_fails_before_any_solve(tmp_path, monkeypatch, override, key):
-    from acopfbench.experiment import dataset_spec
+    from acopfbench.bench.experiment import dataset_spec
     _no_work(monkeypatch)
     cfg = _compose(tmp_path, "case=22", override)
     with pytest.raises(ConfigError, match=key):
@@ -935,7 +935,7 @@ def test_training_set_refuses_empty_training_split(built):
 
 
 def test_min_samples():
-    from acopfbench.trainset import min_samples
+    from acopfbench.data.trainset import min_samples
     assert min_samples(0.1) == 6  # round(0.5) = 0 test samples at n = 5
     for tf in (0.001, 0.01, 0.05, 0.1, 0.15, 0.2, 1 / 3, 0.5, 0.7, 0.9, 0.95):
         brute = next(n for n in range(1, 10_000) if 1 <= round(tf * n) <= n - 1)

@@ -1,4 +1,4 @@
-"""The Dask backend of :func:`acopfbench.dataset.build_dataset` against the local (loky) one: the
+"""The Dask backend of :func:`acopfbench.data.dataset.build_dataset` against the local (loky) one: the
 same small 22-bus dataset labelled on a two-worker ``distributed.LocalCluster`` and by two local
 processes holds the same solutions (objectives, voltages, labels; only IPOPT's timings differ)."""
 
@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acopfbench.cases import load_case
-from acopfbench.dataset import DatasetSpec, build_dataset
+from acopfbench.grid.cases import load_case
+from acopfbench.data.dataset import DatasetSpec, build_dataset
 
 distributed = pytest.importorskip("distributed")
 
@@ -56,7 +56,7 @@ def test_dask_workers_did_the_labelling(cluster, both):
     """The shards were labelled on the cluster's workers (each built its models once)."""
     from distributed import Client
     with Client(cluster.scheduler_address) as c:
-        ctx_keys = c.run(lambda: list(__import__("acopfbench.labelling", fromlist=["_CONTEXT"])._CONTEXT))
+        ctx_keys = c.run(lambda: list(__import__("acopfbench.data.labelling", fromlist=["_CONTEXT"])._CONTEXT))
     assert len(ctx_keys) == 2
     assert any(keys == [both[0].meta["key"]] for keys in ctx_keys.values())
 

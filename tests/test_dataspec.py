@@ -11,10 +11,10 @@ import json
 
 import pytest
 
-from acopfbench.cases import load_case
-from acopfbench.dataspec import RELAXATION_VERSION, DatasetSpec
-from acopfbench.discovery import DiscoverySettings
-from acopfbench.errors import ConfigError
+from acopfbench.grid.cases import load_case
+from acopfbench.data.spec import RELAXATION_VERSION, DatasetSpec
+from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.core.errors import ConfigError
 
 
 @pytest.fixture(scope="module")

@@ -13,8 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from acopfbench.cases import load_case
-from acopfbench.discovery import adjacency, discover, fundamental_cycles, winding_angles
+from acopfbench.grid.cases import load_case
+from acopfbench.discovery.search import adjacency, discover, fundamental_cycles, winding_angles
 
 # Certified / archived optima, $/h (KNOWN_OPTIMA.md, as in test_acopf.py).
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142

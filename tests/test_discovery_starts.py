@@ -1,4 +1,4 @@
-"""The discovery's escalation (acopfbench.discovery_starts, acopfbench.discovery_run): the rule that
+"""The discovery's escalation (acopfbench.discovery.strategies, acopfbench.discovery.runner): the rule that
 starts it, every strategy's record, the polish on the unmodified ACOPF, the per-start cache and
 its resumption, parallel runs equal to serial ones, and failures recorded with their status."""
 
@@ -11,16 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acopfbench import discovery_starts
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.discovery import DiscoverySettings, discover
-from acopfbench.discovery_run import run_tasks
-from acopfbench.discovery_starts import STRATEGIES, Task, run_task
-from acopfbench.discover import ESCALATE_BELOW
-from acopfbench.errors import CacheIntegrityError, ConfigError
-from acopfbench.nlp import IPOPT_SUCCESS_STATUSES
-from acopfbench.tolerances import FEASIBILITY_TOL
+from acopfbench.discovery import strategies as discovery_starts
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.discovery.search import DiscoverySettings, discover
+from acopfbench.discovery.runner import run_tasks
+from acopfbench.discovery.strategies import STRATEGIES, Task, run_task
+from acopfbench.app.discover import ESCALATE_BELOW
+from acopfbench.core.errors import CacheIntegrityError, ConfigError
+from acopfbench.opf.nlp import IPOPT_SUCCESS_STATUSES
+from acopfbench.core.tolerances import FEASIBILITY_TOL
 
 BUKHSH = Path(os.environ.get("ACOPFBENCH_CASES", Path(__file__).resolve().parents[2] / "shared" / "cases")) / "bukhsh"
 needs_bukhsh = pytest.mark.skipif(not (BUKHSH / "case9mod.m").is_file(), reason="Bukhsh archive not present")
@@ -182,7 +182,7 @@ def test_walk_enumerates_the_dispatch_patterns_one_toggle_away_and_polishes():
 
 
 def test_walk_tasks_have_their_own_cache_digest():
-    from acopfbench.discovery_run import task_digest
+    from acopfbench.discovery.runner import task_digest
     net = load_case("22")
     nlp = ACOPF(net)
     x = nlp.solve().x

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/experiment.py's checks before any work: a run whose settings no dataset can
+"""Tests of acopfbench/bench/experiment.py's checks before any work: a run whose settings no dataset can
 serve (``local_frac`` outside [0, 1], too few samples for a training and a test split, a shard size
 below 1) is refused with a :class:`ConfigError` naming the key, before the case is solved or a
 dataset folder is created."""
@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from acopfbench.config import check_run_settings, register
-from acopfbench.trainset import min_samples
-from acopfbench.errors import ConfigError, InputError
+from acopfbench.app.schema import register
+from acopfbench.bench.settings import check_run_settings
+from acopfbench.data.trainset import min_samples
+from acopfbench.core.errors import ConfigError, InputError
 
 REPO = Path(__file__).resolve().parents[1]
 register()

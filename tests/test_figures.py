@@ -1,4 +1,4 @@
-"""Tests of acopfbench/figures.py: error bars from the points' intervals (none for one seed), the
+"""Tests of acopfbench/reporting/paper_figures.py: error bars from the points' intervals (none for one seed), the
 39-bus figure over seeds, and the panel that says a figure has no runs."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from acopfbench.figures import _yerr, fig_39_time, fig_cost_ratio
+from acopfbench.reporting.paper_figures import _yerr, fig_39_time, fig_cost_ratio
 
 
 def _points(n_seeds: int) -> pd.DataFrame:
@@ -51,7 +51,7 @@ def test_no_runs_gives_the_same_files(tmp_path):
 
 
 def test_39bus_bars_over_seeds(tmp_path):
-    from .test_seeds import acopf_instances
+    from tests.test_seeds import acopf_instances
     rng = np.random.default_rng(2)
     rows = []
     for method in ("lagrangian", "lagrangian_relabel"):

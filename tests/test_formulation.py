@@ -1,4 +1,4 @@
-"""The AC expressions of acopfbench/formulation.py: the shape-safe selection `take` (CasADi turns a
+"""The AC expressions of acopfbench/opf/formulation.py: the shape-safe selection `take` (CasADi turns a
 1x1 vector indexed by a list into a row) and numpy/CasADi agreement of the branch flows on the
 2-bus WB2, the network on which the row shapes crashed the builds."""
 
@@ -8,10 +8,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from acopfbench.formulation import ACModel, take
-from acopfbench.network import read_network
+from acopfbench.opf.formulation import ACModel, take
+from acopfbench.grid.network import read_network
 
-from .conftest import BUKHSH
+from tests.conftest import BUKHSH
 
 
 @pytest.mark.parametrize("n, idx", [(1, []), (1, [0]), (1, [0, 0]), (3, []), (3, [2, 0]), (3, [1, 1, 1])])
@@ -44,12 +44,12 @@ def test_wb2_symbolic_flows_equal_numeric():
 # ------------------------------------------------------------------------------------------------
 
 def _net39():
-    from acopfbench.cases import load_case
+    from acopfbench.grid.cases import load_case
     return load_case("39")
 
 
 def test_thermal_rows_and_bounds_are_squared_flows_and_rates():
-    from acopfbench.formulation import thermal_bounds, thermal_rows
+    from acopfbench.opf.formulation import thermal_bounds, thermal_rows
     net = _net39()
     m = ACModel(net)
     rng = np.random.default_rng(3)
@@ -65,7 +65,7 @@ def test_thermal_rows_and_bounds_are_squared_flows_and_rates():
 
 
 def test_angle_difference_limits_with_and_without_a_bound():
-    from acopfbench.formulation import angle_difference_limits, angle_difference_rows
+    from acopfbench.opf.formulation import angle_difference_limits, angle_difference_rows
     net = _net39()
     rows, lo, hi = angle_difference_limits(net)
     np.testing.assert_array_equal(rows, np.flatnonzero(net.has_angle_limits))
@@ -78,7 +78,7 @@ def test_angle_difference_limits_with_and_without_a_bound():
 
 
 def test_bound_free_angles_keeps_the_reference_fixed():
-    from acopfbench.formulation import bound_free_angles
+    from acopfbench.opf.formulation import bound_free_angles
     net = _net39()
     lbx, ubx = np.full(net.n_bus + 3, -np.inf), np.full(net.n_bus + 3, np.inf)
     lbx[net.ref] = ubx[net.ref] = 0.1
@@ -91,7 +91,7 @@ def test_bound_free_angles_keeps_the_reference_fixed():
 
 
 def test_cost_expression_equals_total_cost():
-    from acopfbench.formulation import cost_expression
+    from acopfbench.opf.formulation import cost_expression
     net = _net39()
     pg_s = ca.SX.sym("pg", net.n_gen)
     pg = np.random.default_rng(0).uniform(net.pmin, net.pmax)
@@ -104,14 +104,14 @@ def test_cost_expression_equals_total_cost():
 def test_to_dm_sums_duplicates():
     import scipy.sparse as sp
 
-    from acopfbench.formulation import to_dm
+    from acopfbench.opf.formulation import to_dm
     m = sp.coo_matrix(([1.0, 2.0, 3.0, 4.0], ([0, 0, 2, 1], [1, 1, 0, 2])), shape=(3, 3))
     np.testing.assert_array_equal(np.asarray(ca.densify(to_dm(m))), m.toarray())
     assert to_dm(m).nnz() == 3
 
 
 def test_largest_violation_never_hides_nan():
-    from acopfbench.formulation import largest_violation
+    from acopfbench.opf.formulation import largest_violation
     assert largest_violation() == 0.0
     assert largest_violation(np.array([-1.0, -2.0])) == 0.0
     assert largest_violation(np.array([-1.0]), [0.25]) == 0.25

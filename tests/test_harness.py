@@ -1,4 +1,4 @@
-"""Tests of acopfbench/harness.py and the method contract of acopfbench/methods/base.py: one loop
+"""Tests of acopfbench/bench/harness.py and the method contract of acopfbench/learning/methods/base.py: one loop
 over the test loads, the default final step (the ACOPF from the method's start, flat when the start
 is missing or holds NaN), records of methods with their own final step, and paired baselines that
 reuse the method's solve only when IPOPT would repeat it.  On the bundled 22-bus loop (no shared
@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from acopfbench.acopf import ACOPF, Start, flat_start
-from acopfbench.cases import load_case
-from acopfbench.dataset import sample_loads
-from acopfbench.harness import evaluate
-from acopfbench.methods import Context, Method, Prediction, get_method
-from acopfbench.methods.base import InstanceRecord, baseline_start, paired_random_start
+from acopfbench.opf.acopf import ACOPF, Start, flat_start
+from acopfbench.grid.cases import load_case
+from acopfbench.data.dataset import sample_loads
+from acopfbench.bench.harness import evaluate
+from acopfbench.learning.methods import Context, Method, Prediction, get_method
+from acopfbench.learning.methods.base import InstanceRecord, baseline_start, paired_random_start
 
 N = 4
 BASE = ["instance", "sample", "method", "f_global", "inference_time_s", "fallback"]

@@ -1,4 +1,4 @@
-"""Labelling: the per-sample certificate (rigorous by default, :mod:`acopfbench.certificate`) and
+"""Labelling: the per-sample certificate (rigorous by default, :mod:`acopfbench.certify.certificate`) and
 the per-solution suboptimality bounds, on the 22-bus ring (global 4538.80, loop flow 5929.14)."""
 
 from __future__ import annotations
@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acopfbench.cases import load_case
-from acopfbench.dataset import DatasetSpec, label_samples, nominal_branches
-from acopfbench.dataspec import certificate_choice
-from acopfbench.errors import ConfigError, InputError
-from acopfbench.tolerances import CERTIFIED_GAP
+from acopfbench.grid.cases import load_case
+from acopfbench.data.dataset import DatasetSpec, label_samples, nominal_branches
+from acopfbench.data.spec import certificate_choice
+from acopfbench.core.errors import ConfigError, InputError
+from acopfbench.core.tolerances import CERTIFIED_GAP
 
 SAMPLES = [0, 1, 2, 3]
 

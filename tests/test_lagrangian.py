@@ -12,9 +12,9 @@ import functools
 import numpy as np
 import pytest
 
-from acopfbench.acopf import ACOPF, primal_start
-from acopfbench.cases import load_case
-from acopfbench.lagrangian import VARIANTS, PartialLagrangian, make_lagrangian
+from acopfbench.opf.acopf import ACOPF, primal_start
+from acopfbench.grid.cases import load_case
+from acopfbench.opf.lagrangian import VARIANTS, PartialLagrangian, make_lagrangian
 
 # Certified / archived optima (KNOWN_OPTIMA.md, as in test_acopf.py), $/h.
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
@@ -200,14 +200,14 @@ def test_single_branch_network_wb2(tmp_path):
     """WB2 (2 buses, 1 branch, 1 generator), without its flow limit: the Lagrangian builds (the
     flow block has no rows, which CasADi's row indexing of a 1x1 vector used to break) and its
     stationarity residual vanishes at the ACOPF's own multipliers."""
-    from .conftest import BUKHSH
+    from tests.conftest import BUKHSH
 
     src = BUKHSH / "WB2.m"
     if not src.is_file():
         pytest.skip(f"{src} not available")
     p = tmp_path / "WB2x.m"
     p.write_text(src.read_text() + "\nmpc.branch(1,6) = 0;\n")
-    from acopfbench.network import read_network
+    from acopfbench.grid.network import read_network
 
     net = read_network(p)
     r = ACOPF(net).solve()
@@ -222,7 +222,7 @@ def test_single_branch_network_wb2(tmp_path):
 def test_nan_network_reports_nan_value(monkeypatch):
     """NaN in a branch's r (past Network.validate): IPOPT stops before evaluating, with f = 0.0;
     the result's value is NaN and it is not a success."""
-    from acopfbench.network import Network
+    from acopfbench.grid.network import Network
 
     net = _net("22")
     monkeypatch.setattr(Network, "validate", lambda self: self)

@@ -10,15 +10,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.dataspec import DatasetSpec
-from acopfbench.errors import ConfigError
-from acopfbench.experiment import case_settings
-from acopfbench.labelling import continued_minimiser
-from acopfbench.lagrangian import make_lagrangian
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.data.spec import DatasetSpec
+from acopfbench.core.errors import ConfigError
+from acopfbench.bench.experiment import case_settings
+from acopfbench.data.labelling import continued_minimiser
+from acopfbench.opf.lagrangian import make_lagrangian
 
-from .test_config import compose_cfg
+from tests.test_config import compose_cfg
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_a_warm_start_needs_a_successful_solve(net22):
 
 
 def test_continuation_dataset_records_each_targets_start(tmp_path, net22):
-    from acopfbench.dataset import build_dataset
+    from acopfbench.data.dataset import build_dataset
     spec = DatasetSpec(net22, n_samples=6, certificate=False, shard_size=3, lagrangian_solve="continuation")
     ds = build_dataset(spec, cache_dir=tmp_path, n_jobs=1)
     sol = ds.solutions

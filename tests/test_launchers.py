@@ -12,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from acopfbench import tracking
+from acopfbench.tracking import tracker as tracking
 
-from .test_tracking import all_runs, cli, shared_cache, sqlite_uri
+from tests.test_tracking import all_runs, cli, shared_cache, sqlite_uri
 
 pytest.importorskip("hydra_plugins.hydra_joblib_launcher", reason="pip install hydra-joblib-launcher")
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="pip install hydra-submitit-launcher")

@@ -10,10 +10,10 @@ import re
 import numpy as np
 import pytest
 
-from acopfbench import matpower as mp
-from acopfbench.matpower import MatpowerParseError, parse_case, read_case, write_case
+from acopfbench.grid import matpower as mp
+from acopfbench.grid.matpower import MatpowerParseError, parse_case, read_case, write_case
 
-from .conftest import BASE_MATPOWER, BUKHSH, requires_cases
+from tests.conftest import BASE_MATPOWER, BUKHSH, requires_cases
 
 # A two-bus case in the format of MATPOWER's case9 (line numbers matter for the error tests).
 TINY = """\

@@ -1,5 +1,5 @@
-"""Tests of acopfbench/methods/, run end to end through acopfbench.experiment.run (and so through
-acopfbench/harness.py and acopfbench/metrics.py) on the 22-bus loop at reduced size.
+"""Tests of acopfbench/learning/methods/, run end to end through acopfbench.bench.experiment.run (and so through
+acopfbench/bench/harness.py and acopfbench/bench/metrics.py) on the 22-bus loop at reduced size.
 
 The 22-bus loop has two solution branches; its strictly local solution costs about 30 % more than
 the global one.  With every training label local (local_frac=1) the paper's claim is that
@@ -17,13 +17,13 @@ import pandas as pd
 import pytest
 from hydra import compose, initialize_config_dir
 
-from acopfbench import methods as methods_pkg
-from acopfbench.acopf import Start, flat_start
-from acopfbench.cases import UnknownCaseError, load_case
-from acopfbench.config import register
-from acopfbench.experiment import run
-from acopfbench.methods import Method, Prediction, UnknownMethodError, get_method
-from acopfbench.models import MLPRegressor
+from acopfbench.learning import methods as methods_pkg
+from acopfbench.opf.acopf import Start, flat_start
+from acopfbench.grid.cases import UnknownCaseError, load_case
+from acopfbench.app.schema import register
+from acopfbench.bench.experiment import run
+from acopfbench.learning.methods import Method, Prediction, UnknownMethodError, get_method
+from acopfbench.learning.models import MLPRegressor
 
 register()
 

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/methods/regression_pd.py, acopfbench/duals.py and acopfbench/figures_scale.py:
+"""Tests of acopfbench/learning/methods/regression_pd.py, acopfbench/data/state.py and acopfbench/reporting/scale_figure.py:
 the primal-dual regression runs end to end through the harness on the 22-bus loop (reduced size)
 and its start needs fewer IPOPT iterations than the flat start; the labels keep the full state."""
 
@@ -11,15 +11,15 @@ import pandas as pd
 import pytest
 from hydra import compose, initialize_config_dir
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.config import register
-from acopfbench.duals import dual_columns, stack_state
-from acopfbench.errors import ConfigError, DatasetError, InputError
-from acopfbench.experiment import run
-from acopfbench.figures_scale import fig_scale_time
-from acopfbench.methods import Context, get_method
-from acopfbench.methods.regression_pd import START_PRESETS, RidgePCA
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.app.schema import register
+from acopfbench.data.state import dual_columns, stack_state
+from acopfbench.core.errors import ConfigError, DatasetError, InputError
+from acopfbench.bench.experiment import run
+from acopfbench.reporting.scale_figure import fig_scale_time
+from acopfbench.learning.methods import Context, get_method
+from acopfbench.learning.methods.regression_pd import START_PRESETS, RidgePCA
 
 register()
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -68,7 +68,7 @@ def test_regression_pd_primal_only_and_mlp(cache_dir, tmp_path_factory):
 
 
 def test_labels_keep_the_full_state(cache_dir, pd_run):
-    from acopfbench.experiment import get_dataset
+    from acopfbench.bench.experiment import get_dataset
     net = load_case("22")
     _, ds = get_dataset(make_cfg(cache_dir, "method=regression_pd"), net, progress=False)
     nlp = ACOPF(net)

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/metrics.py on per-instance tables built by hand: every metric pinned to the
+"""Tests of acopfbench/bench/metrics.py on per-instance tables built by hand: every metric pinned to the
 value worked out from its definition (the docs of metrics.KEYS)."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from acopfbench import metrics
-from acopfbench.metrics import KEYS, NAN_FOR_POWER_FLOW, compute, documented
-from acopfbench.tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL
+from acopfbench.bench import metrics
+from acopfbench.bench.metrics import KEYS, NAN_FOR_POWER_FLOW, compute, documented
+from acopfbench.core.tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL
 
 REL = 1e-12
 

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/models.py: the MLP regressor and its standardisation, on the CPU."""
+"""Tests of acopfbench/learning/models.py: the MLP regressor and its standardisation, on the CPU."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from acopfbench.models import MLPRegressor, Standardizer, TrainConfig, mlp
+from acopfbench.learning.models import MLPRegressor, Standardizer, TrainConfig, mlp
 
 
 def smooth_data(n, seed):

@@ -9,11 +9,11 @@ import re
 import numpy as np
 import pytest
 
-from acopfbench import matpower as mp
-from acopfbench.network import NetworkError, from_case, read_network
-from acopfbench.matpower import parse_case
+from acopfbench.grid import matpower as mp
+from acopfbench.grid.network import NetworkError, from_case, read_network
+from acopfbench.grid.matpower import parse_case
 
-from .conftest import BASE_MATPOWER, PGLIB, requires_cases
+from tests.conftest import BASE_MATPOWER, PGLIB, requires_cases
 
 pytestmark = requires_cases
 
@@ -86,7 +86,7 @@ def test_ybus_matches_pypower_makeybus(path):
     from pypower.ext2int import ext2int
     from pypower.makeYbus import makeYbus
 
-    from .conftest import pypower_ppc
+    from tests.conftest import pypower_ppc
 
     net = read_network(path)
     ppc = ext2int(pypower_ppc(net.case))
@@ -273,10 +273,10 @@ def test_unlimited_bounds_may_be_infinite(tmp_path):
 
 def test_every_solver_validates_its_network():
     """A network changed after it was read is checked again by each solver that takes it."""
-    from acopfbench.acopf import ACOPF
-    from acopfbench.lagrangian import PartialLagrangian
-    from acopfbench.powerflow import PowerFlow
-    from acopfbench.relaxation import SOCRelaxation
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.opf.lagrangian import PartialLagrangian
+    from acopfbench.opf.powerflow import PowerFlow
+    from acopfbench.certify.relaxation import SOCRelaxation
 
     net = read_network(CASE9)
     r = net.r.copy()

@@ -1,15 +1,15 @@
-"""acopfbench/nlp.py: one reading of IPOPT's answer and one set of success statuses for every
+"""acopfbench/opf/nlp.py: one reading of IPOPT's answer and one set of success statuses for every
 problem (the SOC relaxation narrows it to full convergence: only that certifies a bound)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.lagrangian import PartialLagrangian
-from acopfbench.nlp import IPOPT_SUCCESS_STATUSES, _casadi_name
-from acopfbench.relaxation import SOCRelaxation
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.opf.lagrangian import PartialLagrangian
+from acopfbench.opf.nlp import IPOPT_SUCCESS_STATUSES, _casadi_name
+from acopfbench.certify.relaxation import SOCRelaxation
 
 
 class _Fake:

@@ -103,7 +103,7 @@ def test_cycle_finder_finds_a_cycle():
 
 def test_import_graph_sees_relative_imports():
     g = import_graph()
-    assert "acopfbench.network" in g["acopfbench.acopf"] or "acopfbench.formulation" in g["acopfbench.acopf"]
+    assert "acopfbench.grid.network" in g["acopfbench.opf.acopf"] or "acopfbench.opf.formulation" in g["acopfbench.opf.acopf"]
 
 
 def test_no_import_cycle_in_the_package():

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/powerflow.py against two independent references: ACOPF solutions (CasADi +
+"""Tests of acopfbench/opf/powerflow.py against two independent references: ACOPF solutions (CasADi +
 IPOPT, a different code path to the same AC equations) and PYPOWER's ``runpf``."""
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from acopfbench.acopf import ACOPF
-from acopfbench.network import read_network
-from acopfbench.powerflow import PowerFlow, bus_types, dsbus_dv, solve_power_flow, split_reactive
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.network import read_network
+from acopfbench.opf.powerflow import PowerFlow, bus_types, dsbus_dv, solve_power_flow, split_reactive
 
-from .conftest import CASES_DIR as CASES
-from .conftest import shared_case
+from tests.conftest import CASES_DIR as CASES
+from tests.conftest import shared_case
 
 BASE = CASES / "bukhsh" / "base_matpower"
 
@@ -346,7 +346,7 @@ def test_reference_bus_without_generator_is_refused():
 def test_nan_network_reports_nan_violations(monkeypatch):
     """With a NaN admittance (past Network.validate, which refuses it) the mismatch and the
     violations are NaN, never 0.0, and the power flow is not converged."""
-    from acopfbench.network import Network
+    from acopfbench.grid.network import Network
 
     net = _net(str(BASE / "case9.m"))
     monkeypatch.setattr(Network, "validate", lambda self: self)

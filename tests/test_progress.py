@@ -1,4 +1,4 @@
-"""Tests of acopfbench/progress.py: progress log lines without a terminal (start, a heartbeat at
+"""Tests of acopfbench/core/progress.py: progress log lines without a terminal (start, a heartbeat at
 least every interval with done/total, rate and ETA, the end), metrics reported to sinks as they
 are produced, and the interrupt check."""
 
@@ -10,12 +10,12 @@ import time
 
 import pytest
 
-from acopfbench import progress
-from acopfbench.progress import Interrupted, Progress, emit_metrics, metric_sink, stage
+from acopfbench.core import progress
+from acopfbench.core.progress import Interrupted, Progress, emit_metrics, metric_sink, stage
 
 
 def test_progress_logs_start_heartbeats_and_end_without_a_bar(caplog):
-    caplog.set_level(logging.INFO, logger="acopfbench.progress")
+    caplog.set_level(logging.INFO, logger="acopfbench.core.progress")
     with Progress(10, desc="label case22loop", unit="load", bar=False, interval=0.2) as p:
         for _ in range(4):
             time.sleep(0.12)
@@ -30,7 +30,7 @@ def test_progress_logs_start_heartbeats_and_end_without_a_bar(caplog):
 
 
 def test_progress_iterate_counts_and_reports_postfix(caplog):
-    caplog.set_level(logging.INFO, logger="acopfbench.progress")
+    caplog.set_level(logging.INFO, logger="acopfbench.core.progress")
     p = Progress(3, desc="train nn1", unit="epoch", bar=False, interval=0)
     assert list(p.iterate([1, 2, 3])) == [1, 2, 3]
     assert p.done == 3

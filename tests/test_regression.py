@@ -1,7 +1,7 @@
 """CI regression of cost ratios: a reduced 22-bus sweep against the committed baseline.
 
 The sweep is the ``experiment=ci`` settings (300 samples, both methods at local_frac 0 and 1), run
-in-process through :func:`acopfbench.experiment.run`.  Baseline: tests/regression_baseline.json
+in-process through :func:`acopfbench.bench.experiment.run`.  Baseline: tests/regression_baseline.json
 (regenerate with ``python tests/test_regression.py --update`` and commit the diff with a reason).
 A regression is: Algorithm 1's cost ratio above baseline + tol or its global rate below baseline -
 tol, or Baker's cost ratio moving by more than tol either way (its cost ratio is the paper's
@@ -43,7 +43,7 @@ def compose(method: str, local_frac: float, tmp: Path):
     from hydra import compose as hcompose
     from hydra import initialize_config_dir
 
-    from acopfbench.config import register
+    from acopfbench.app.schema import register
     register()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return hcompose("config", overrides=[
@@ -53,7 +53,7 @@ def compose(method: str, local_frac: float, tmp: Path):
 
 
 def run_point(method: str, local_frac: float, tmp: Path) -> dict:
-    from acopfbench.experiment import run
+    from acopfbench.bench.experiment import run
     cfg = compose(method, local_frac, tmp)
     return run(cfg, tmp / f"{method}-{local_frac}", progress=False)
 

@@ -1,4 +1,4 @@
-"""Tests of acopfbench/relaxation.py: the SOC relaxation against published gaps and certified optima.
+"""Tests of acopfbench/certify/relaxation.py: the SOC relaxation against published gaps and certified optima.
 
 References: PGLib-OPF v23.07 BASELINE table (AC objective and SOC gap of PowerModels'
 SOCWRPowerModel), and the certified global optima of Bukhsh et al.'s networks
@@ -12,14 +12,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from acopfbench.acopf import ACOPF
-from acopfbench.cases import load_case
-from acopfbench.formulation import ACModel
-from acopfbench.network import read_network
-from acopfbench.relaxation import RelaxationError, SOCRelaxation, optimality_gap
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.grid.cases import load_case
+from acopfbench.opf.formulation import ACModel
+from acopfbench.grid.network import read_network
+from acopfbench.certify.relaxation import RelaxationError, SOCRelaxation, optimality_gap
 
-from .conftest import CASES_DIR as SHARED
-from .conftest import PGLIB_BASELINE, shared_network as _shared
+from tests.conftest import CASES_DIR as SHARED
+from tests.conftest import PGLIB_BASELINE, shared_network as _shared
 
 
 
@@ -189,7 +189,7 @@ def test_nan_point_reports_nan(monkeypatch):
     assert np.isfinite(rel.violation(x, net.pd, net.qd))
     x[rel.i_wr.start] = np.nan
     assert np.isnan(rel.violation(x, net.pd, net.qd))  # it was max(0.0, finite entries only)
-    from acopfbench.network import Network
+    from acopfbench.grid.network import Network
 
     monkeypatch.setattr(Network, "validate", lambda self: self)
     r = net.r.copy()

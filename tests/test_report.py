@@ -1,4 +1,4 @@
-"""Tests of acopfbench/report.py: figures, CSVs and REPORT.md from the tracked 4-job sweep of
+"""Tests of acopfbench/reporting/paper_report.py: figures, CSVs and REPORT.md from the tracked 4-job sweep of
 tests/test_tracking.py (run once per session), the 2-bus geometry of the paper's section IV
 checked against an independent root finding and minimisation, and the report CLI."""
 
@@ -16,10 +16,11 @@ import pytest
 from omegaconf import OmegaConf
 from scipy.optimize import brentq, minimize_scalar
 
-from acopfbench import report
-from acopfbench.report import TwoBus, generate
+from acopfbench.core.errors import ReportError
+from acopfbench.reporting import paper_report as report
+from acopfbench.reporting.paper_report import TwoBus, generate
 
-from .test_tracking import four_job_sweep  # noqa: F401  (the shared, session-cached sweep)
+from tests.test_tracking import four_job_sweep  # noqa: F401  (the shared, session-cached sweep)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -86,13 +87,13 @@ def test_report_of_one_sweep(generated, tmp_path):
     parent = (sweep / "mlflow_parent_run_id").read_text().strip()
     assert generate(uri, "acopfbench", tmp_path / "a", sweep=parent)["runs"] == 4
     assert generate(uri, "acopfbench", tmp_path / "b", sweep=parent[:8])["runs"] == 4
-    with pytest.raises(SystemExit, match="no sweep run"):
+    with pytest.raises(ReportError, match="no sweep run"):
         generate(uri, "acopfbench", tmp_path / "c", sweep="no-such-sweep")
 
 
 def test_report_of_a_missing_experiment_says_so(generated, tmp_path):
     _, _, uri, _ = generated
-    with pytest.raises(SystemExit, match="no MLflow experiment 'nope'"):
+    with pytest.raises(ReportError, match="no MLflow experiment 'nope'"):
         generate(uri, "nope", tmp_path)
 
 
@@ -221,9 +222,9 @@ def seeded_sweep(tmp_path_factory):
     lagrangian and lagrangian_relabel (2 seeds); each child with its instances on disk."""
     from mlflow.tracking import MlflowClient
 
-    from acopfbench import metrics
+    from acopfbench.bench import metrics
 
-    from .test_seeds import acopf_instances, pf_instances
+    from tests.test_seeds import acopf_instances, pf_instances
     root = tmp_path_factory.mktemp("seeded")
     uri = f"sqlite:///{root / 'mlflow.db'}"
     client = MlflowClient(tracking_uri=uri)

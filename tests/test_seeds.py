@@ -1,5 +1,5 @@
-"""Tests of acopfbench/seeds.py: each metric's definition over test loads against
-acopfbench.metrics, the two-stage bootstrap (coverage on synthetic runs, one seed without an
+"""Tests of acopfbench/reporting/intervals.py: each metric's definition over test loads against
+acopfbench.bench.metrics, the two-stage bootstrap (coverage on synthetic runs, one seed without an
 interval, partial points), and that a run's seed drives the split, the local-label choice, the
 networks' initialisation and the random starts."""
 
@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from acopfbench import metrics
-from acopfbench.seeds import STATS, aggregate, fmt, interval, load_pool, metric_of
+from acopfbench.bench import metrics
+from acopfbench.reporting.intervals import STATS, aggregate, fmt, interval, load_pool, metric_of
 
 
 def acopf_instances(n: int, rng: np.random.Generator, p_fail: float = 0.1, shift: float = 0.0) -> pd.DataFrame:
@@ -171,7 +171,7 @@ def test_aggregate_is_reproducible_and_missing_instances_fall_back_to_seeds_only
 
 def _synthetic_dataset(n: int = 60):
     """A labelled dataset of n samples, each with a global and two strictly local solutions."""
-    from acopfbench.dataset import LabelledDataset
+    from acopfbench.data.dataset import LabelledDataset
     samples = pd.DataFrame({"sample": np.arange(n), "global_branch": 0, "n_ok": 3, "f_global": 100.0,
                             "pd": [np.ones(2)] * n, "qd": [np.ones(2)] * n})
     sol = pd.DataFrame([{"sample": s, "branch": b, "status": "ok", "label": "global" if b == 0 else "local",
@@ -180,7 +180,7 @@ def _synthetic_dataset(n: int = 60):
 
 
 def test_seed_drives_the_split_and_the_random_local_choice():
-    from acopfbench.trainset import training_set
+    from acopfbench.data.trainset import training_set
     ds = _synthetic_dataset()
 
     def pick(seed):
@@ -200,9 +200,9 @@ def test_seed_drives_the_split_and_the_random_local_choice():
 def test_seed_drives_the_networks_initialisation_and_the_random_starts():
     from omegaconf import OmegaConf
 
-    from acopfbench.config import TrainConfig
-    from acopfbench.methods.base import paired_random_start
-    from acopfbench.models import MLPRegressor
+    from acopfbench.learning.train_config import TrainConfig
+    from acopfbench.learning.methods.base import paired_random_start
+    from acopfbench.learning.models import MLPRegressor
     model = OmegaConf.create({"hidden": [8], "max_epochs": 1, "patience": 1, "device": "cpu"})
     x = np.random.default_rng(0).random((40, 3))
     y = x @ np.ones((3, 2))
@@ -216,8 +216,8 @@ def test_seed_drives_the_networks_initialisation_and_the_random_starts():
     np.testing.assert_array_equal(first_layer(2), first_layer(2))
     assert not np.allclose(first_layer(2), first_layer(3))
 
-    from acopfbench.acopf import ACOPF
-    from acopfbench.cases import load_case
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.grid.cases import load_case
     nlp = ACOPF(load_case("22"))
     a, b = paired_random_start(nlp, 0, 5), paired_random_start(nlp, 1, 5)
     np.testing.assert_array_equal(a.x0, paired_random_start(nlp, 0, 5).x0)

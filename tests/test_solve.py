@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-CASE39 = REPO / "acopfbench" / "cases" / "case39.m"
+CASE39 = REPO / "acopfbench" / "grid" / "cases" / "case39.m"
 
 
 def run_cli(module: str, *args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -1,4 +1,4 @@
-"""The named starts of :mod:`acopfbench.start`; here IPOPT's own default start (``default``: every
+"""The named starts of :mod:`acopfbench.opf.start`; here IPOPT's own default start (``default``: every
 variable at the middle of its bounds, 0 where a side is unbounded) on the bundled networks."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acopfbench.acopf import ACOPF, START_KINDS, default_start, flat_start, make_start
-from acopfbench.network import read_network
+from acopfbench.opf.acopf import ACOPF, START_KINDS, default_start, flat_start, make_start
+from acopfbench.grid.network import read_network
 
-from .test_solve import run_cli
+from tests.test_solve import run_cli
 
-CASES = Path(__file__).resolve().parents[1] / "acopfbench" / "cases"
+CASES = Path(__file__).resolve().parents[1] / "acopfbench" / "grid" / "cases"
 CASE22_GLOBAL = 4538.80093  # certified global optimum of case22loop, $/h (KNOWN_OPTIMA.md)
 
 

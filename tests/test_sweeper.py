@@ -1,4 +1,4 @@
-"""Tests of acopfbench/sweeper.py: ``experiment=paper`` composed as a Hydra sweep whose every job
+"""Tests of acopfbench/tracking/grid_sweeper.py: ``experiment=paper`` composed as a Hydra sweep whose every job
 carries, in its saved ``.hydra/config.yaml`` and ``overrides.yaml``, the case, method and
 local_frac that it runs.  The sweep goes through Hydra's own multirun machinery (the grid sweeper,
 the basic launcher, the job's saved configs) with a task that runs nothing."""
@@ -14,8 +14,8 @@ from hydra import initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from acopfbench.config import register
-from acopfbench.sweeper import point_overrides, select_points
+from acopfbench.app.schema import register
+from acopfbench.tracking.grid_sweeper import point_overrides, select_points
 
 REPO = Path(__file__).resolve().parents[1]
 CONF_DIR = REPO / "conf"
@@ -84,7 +84,7 @@ def test_paper_jobs_match_the_grid_points_in_process(tmp_path):
     """Each job's saved config equals the in-process application of its grid point."""
     from hydra import compose
 
-    from acopfbench.__main__ import _apply_grid_point
+    from tests.gridpoint import _apply_grid_point
     jobs = compose_sweep(tmp_path, ["experiment=paper", "case=118"])
     assert len(jobs) == 6
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -125,7 +125,7 @@ def test_a_sweep_without_grid_is_the_basic_sweep(tmp_path):
 
 
 def test_no_matching_point_is_a_config_error(tmp_path):
-    from acopfbench.errors import ConfigError
+    from acopfbench.core.errors import ConfigError
     with pytest.raises(ConfigError, match="no point of the grid matches case=57"):
         compose_sweep(tmp_path, ["experiment=paper", "case=57"])
 

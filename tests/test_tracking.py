@@ -1,4 +1,4 @@
-"""Tests of acopfbench/tracking.py and the tracked CLI (acopfbench/__main__.py): a Tracker run in a
+"""Tests of acopfbench/tracking/tracker.py and the tracked CLI (acopfbench/app/main.py): a Tracker run in a
 temporary sqlite store, concurrent writers, an unreachable store, and Hydra multiruns (one parent
 run per sweep, one child per job, a failed job that does not stop the sweep)."""
 
@@ -17,8 +17,8 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
-from acopfbench import tracking
-from acopfbench.tracking import PARENT_FILE, Tracker
+from acopfbench.tracking import tracker as tracking
+from acopfbench.tracking.tracker import PARENT_FILE, Tracker
 
 REPO = Path(__file__).resolve().parents[1]
 UNREACHABLE = "http://127.0.0.1:9"  # the discard port: nothing listens there
@@ -115,7 +115,7 @@ def test_flatten():
 WRITER = textwrap.dedent("""
     import sys, time
     import mlflow  # imported before the barrier, so that both writers start together
-    from acopfbench.tracking import Tracker
+    from acopfbench.tracking.tracker import Tracker
     uri, tag, go = sys.argv[1], sys.argv[2], float(sys.argv[3])
     time.sleep(max(0.0, go - time.time()))
     lost = 0

@@ -9,7 +9,7 @@
 # labels), regression and lagrangian_relabel at local_frac 0 and 1 (0 only on case39, which has
 # no local optimum). Reduced size, documented: 300 loads per network (270 training, 30 test),
 # at most 200 epochs, no per-sample SOC certificate (the atlas certifies the global at nominal
-# load itself, by acopfbench.certificate), paired baseline flat only (its global rate is the atlas's
+# load itself, by acopfbench.certify.certificate), paired baseline flat only (its global rate is the atlas's
 # "flat start" column). Networks ordered by size; select them by grid_point (index below) or by
 # case as written after resolution. 139 jobs.
 data:
@@ -175,4 +175,4 @@ grid:
   - {case: "118", method: lagrangian_relabel, local_frac: 1.0}
 hydra:
   sweeper:
-    _target_: hydra_plugins.acopfbench_sweeper.GridSweeper   # acopfbench/sweeper.py
+    _target_: hydra_plugins.acopfbench_sweeper.GridSweeper   # acopfbench/tracking/grid_sweeper.py

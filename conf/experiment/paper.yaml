@@ -3,7 +3,7 @@
 # 22-bus: local_frac in {0, .25, .5, .75, 1} x {lagrangian, baker2020}; 118-bus: {.5, .75, 1} x both;
 # 39-bus timing: lagrangian, lagrangian_relabel, random, flat (200 test loads of 2000 samples).
 # A union of three Cartesian blocks, which Hydra's basic sweeper cannot express: the grid sweeper
-# (acopfbench/sweeper.py) makes each point of `grid` one job whose overrides are the point's own
+# (acopfbench/tracking/grid_sweeper.py) makes each point of `grid` one job whose overrides are the point's own
 # values (case=118 method=lagrangian local_frac=0.75), so every job's .hydra/config.yaml is what it
 # ran. Select points with the grid's keys: -m experiment=paper case=118 (or grid_point=10,11).
 # Baker's points use the paper's output mapping (method.output_map=bounds), as the committed
@@ -36,4 +36,4 @@ grid:
   - {case: "39", method: flat, local_frac: 0.0}
 hydra:
   sweeper:
-    _target_: hydra_plugins.acopfbench_sweeper.GridSweeper   # acopfbench/sweeper.py
+    _target_: hydra_plugins.acopfbench_sweeper.GridSweeper   # acopfbench/tracking/grid_sweeper.py

@@ -1,5 +1,5 @@
 # Load -> full primal point and multipliers (x, lam_g, lam_x), IPOPT warm-started from it
-# (acopfbench/methods/regression_pd.py). dual: false predicts x only (near-optimum options).
+# (acopfbench/learning/methods/regression_pd.py). dual: false predicts x only (near-optimum options).
 name: regression_pd
 dual: true
 regressor: ridge        # ridge (PCA + ridge) | mlp (the model group's MLP)

@@ -1,11 +1,11 @@
 """acopfbench's Hydra sweeper plugin (Hydra instantiates plugins only from ``hydra_plugins``):
-the grid sweeper of :mod:`acopfbench.sweeper`, selected by ``conf/experiment/paper.yaml``."""
+the grid sweeper of :mod:`acopfbench.tracking.grid_sweeper`, selected by ``conf/experiment/paper.yaml``."""
 
-from acopfbench.sweeper import GridSweeper as _GridSweeper
+from acopfbench.tracking.grid_sweeper import GridSweeper as _GridSweeper
 
 
 class GridSweeper(_GridSweeper):
-    """See :class:`acopfbench.sweeper.GridSweeper`."""
+    """See :class:`acopfbench.tracking.grid_sweeper.GridSweeper`."""
 
 
 __all__ = ["GridSweeper"]

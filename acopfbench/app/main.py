@@ -1,0 +1,81 @@
+"""Hydra entry point: ``acopfbench method=lagrangian case=118 local_frac=1.0`` (or ``python -m
+acopfbench ...``).
+
+Composes ``conf/config.yaml`` against the structured schema (a wrong key or value fails here,
+before any solve), runs :func:`acopfbench.bench.experiment.run_job` in the Hydra run directory, and tracks
+the run in MLflow (:func:`acopfbench.bench.tracked_job.tracked_run`: how a run ends, FINISHED, FAILED or KILLED),
+its metrics sent as they are produced.  The run's story goes to Python logging (Hydra's job log
+``<run dir>/acopfbench.log`` and the console).
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, run_entry
+from acopfbench.app.schema import register
+from acopfbench.core.errors import InputError
+
+register()
+
+# the keys a point of an experiment's ``grid`` sets, each given on the command line of its job
+GRID_KEYS = ("case", "method", "local_frac")
+
+
+def _check_grid_run(cfg: DictConfig, task_overrides: list[str], multirun: bool) -> None:
+    """An experiment with a ``grid`` (``experiment=paper``) is a sweep: without ``-m`` only one of
+    its jobs may run, named by its own values; ``grid_point`` no longer selects a job's settings
+    (they would be hidden from Hydra's saved config)."""
+    from acopfbench.core.errors import ConfigError
+    if cfg.get("grid_point") is not None:
+        if 0 <= int(cfg.grid_point) < len(cfg.grid or []):
+            from acopfbench.tracking.grid_sweeper import point_overrides
+            hint = " ".join(point_overrides(dict(cfg.grid[int(cfg.grid_point)])))
+            raise ConfigError(f"grid_point={cfg.grid_point} selects a job of the grid sweep (-m); for that job "
+                              f"alone give its values: {hint}")
+        raise ConfigError(f"grid_point={cfg.grid_point} is outside the grid (0..{len(cfg.grid or []) - 1})")
+    if multirun or not cfg.get("grid"):
+        return
+    given = {o.split("=", 1)[0].lstrip("+~") for o in task_overrides}
+    missing = [k for k in GRID_KEYS if k not in given]
+    if missing:
+        raise ConfigError(f"this experiment is a sweep of {len(cfg.grid)} jobs: run it with -m, or run one of its "
+                          f"jobs by giving its {', '.join(missing)} (e.g. {' '.join(_first_point(cfg))})")
+
+
+def _first_point(cfg) -> list[str]:
+    from acopfbench.tracking.grid_sweeper import point_overrides
+    return point_overrides(dict(cfg.grid[0]))
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
+def main(cfg: DictConfig):
+    """Compose (Hydra), run (:func:`acopfbench.bench.experiment.run_job`), track (:func:`acopfbench.bench.tracked_job.tracked_run`)."""
+    from pathlib import Path
+
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    from acopfbench.bench.experiment import run_job
+    from acopfbench.bench.tracked_job import tracked_run
+
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    multirun = hc.mode == RunMode.MULTIRUN
+    try:
+        metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
+                              check=lambda: _check_grid_run(cfg, list(hc.overrides.task), multirun))
+    except InputError:
+        raise SystemExit(EXIT_INPUT_ERROR) from None  # tracked_run printed the one line
+
+    return None if metrics is None else metrics.get("cost_ratio_mean")
+
+
+def cli() -> None:
+    """The ``acopfbench`` console script."""
+    run_entry(main, "acopfbench")
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,0 +1,36 @@
+"""``acopfbench-report`` / ``python -m acopfbench.report [key=value ...]``: the paper's figures and
+``REPORT.md`` from the tracked runs (:mod:`acopfbench.reporting.paper_report`); keys of
+``conf/report.yaml`` (:class:`acopfbench.app.schema.ReportConfig`).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from acopfbench.reporting.paper_report import generate
+
+
+def main() -> None:
+    import hydra
+    from omegaconf import DictConfig
+
+    from acopfbench.app.schema import register
+    register()
+
+    from acopfbench.app.cli import CONFIG_PATH
+
+    @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="report")
+    def _main(cfg: DictConfig):
+        r = cfg.report
+        res = generate(cfg.tracking.uri, r.experiment, r.out_dir, r.sweep, n_boot=int(r.n_boot),
+                       level=float(r.level), boot_seed=int(r.boot_seed))
+        seeds = ", ".join(f"{n} with {k} seed{'s' * (k > 1)}" for k, n in sorted(res["seeds_per_point"].items()))
+        print(f"[acopfbench.report] {res['runs']} runs, {res['points']} points ({seeds or 'none'}) -> "
+              f"{res['report']} ({len(res['figures'])} figures)")
+
+    from acopfbench.app.cli import run_entry
+    run_entry(_main, "acopfbench-report")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

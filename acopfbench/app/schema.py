@@ -1,0 +1,137 @@
+"""Structured-config schemas (Hydra 1.3): a wrong key or type fails at start-up, before any solve.
+
+The primary config ``conf/config.yaml`` starts from :class:`RunConfig` (registered as
+``base_config``); its groups mirror the modules: ``method/``, ``model/``, ``data/``, ``solver/``,
+``tracking/``, ``parallel/``, and ``experiment/`` files that hold only their differences.
+
+``case`` is a plain string key, not a config group, so ``case=118`` (which Hydra would refuse as an
+integer override of a group) works; it names a bundled network or a path to a MATPOWER file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from acopfbench.discovery.settings import DiscoverySettings
+from acopfbench.learning.train_config import TrainConfig
+
+
+@dataclass
+class MethodConfig:
+    name: str = "lagrangian"
+    variant: Optional[str] = None  # Lagrangian variant (lagrangian, lagrangian_relabel, iterative)
+    dual: Optional[bool] = None  # lagrangian_relabel / oracle: pass multipliers too
+    start_options: Optional[str] = None  # lagrangian_relabel: near | warm | default
+    max_rounds: Optional[int] = None  # iterative
+    rtol: Optional[float] = None  # iterative
+    output_map: Optional[str] = None  # baker2020: labels (default) | bounds (the paper's)
+    regressor: Optional[str] = None  # regression_pd: ridge (PCA + ridge, default) | mlp
+    alpha: Optional[float] = None  # regression_pd: ridge penalty (None: chosen on a validation split)
+    n_components: Optional[int] = None  # regression_pd: principal components of the loads kept (None: all)
+
+
+#: The ``model`` group's schema is the training configuration itself.
+ModelConfig = TrainConfig
+
+
+#: The ``data.discovery`` group's schema is the discovery's settings themselves.
+DiscoveryConfig = DiscoverySettings
+
+
+@dataclass
+class DataConfig:
+    n_samples: Optional[int] = None  # None: the case's default (case_defaults)
+    variation: Optional[float] = None  # None: the case's default
+    seed: int = 0
+    test_frac: float = 0.1
+    local_choice: str = "worst"
+    lagrangian_variants: list[str] = field(default_factory=lambda: ["faithful"])
+    certificate: Any = "soc"  # soc | sdp (rigorous bounds) | false | true (legacy IPOPT SOC, not rigorous)
+    lagrangian_solve: Optional[str] = None  # flat | continuation; None: the case's default
+    shard_size: int = 100
+    cache_dir: Optional[str] = None  # None: runs/datasets (or $ACOPFBENCH_CACHE)
+    discovery: DiscoveryConfig = field(default_factory=DiscoveryConfig)
+
+
+@dataclass
+class SolverConfig:
+    ipopt: dict[str, Any] = field(default_factory=dict)  # on top of acopf.ACOPF_IPOPT_OPTIONS
+    baselines: list[str] = field(default_factory=lambda: ["flat", "random"])
+
+
+@dataclass
+class TrackingConfig:
+    enabled: bool = True
+    uri: str = "sqlite:///runs/mlflow.db"
+    experiment: str = "acopfbench"
+    artifact_location: Optional[str] = None  # None: runs/mlartifacts
+
+
+@dataclass
+class ParallelConfig:
+    backend: str = "loky"  # loky (local processes) | dask
+    n_jobs: int = -1
+    scheduler_address: Optional[str] = None
+
+
+@dataclass
+class CaseDefaults:
+    """A network's dataset size and load variation where ``data.n_samples`` / ``data.variation``
+    are null; the values live in ``conf/config.yaml`` only (``case_defaults``, ``other_case_defaults``)."""
+
+    n_samples: int = MISSING
+    variation: float = MISSING
+    lagrangian_solve: str = "flat"  # how the Lagrangian targets are minimised (data.lagrangian_solve)
+
+
+@dataclass
+class RunConfig:
+    case: str = "22"
+    local_frac: float = 0.0
+    seed: int = 0
+    method: MethodConfig = field(default_factory=MethodConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    parallel: ParallelConfig = field(default_factory=ParallelConfig)
+    case_defaults: dict[str, CaseDefaults] = field(default_factory=dict)  # per network name
+    other_case_defaults: CaseDefaults = field(default_factory=CaseDefaults)  # any other network
+    progress: Optional[bool] = None  # None: a bar when stderr is a terminal
+    grid: list[dict[str, Any]] = field(default_factory=list)  # experiment=paper: the jobs of the grid
+    grid_point: Optional[int] = None  # experiment=paper: which job of ``grid`` this run is
+
+
+@dataclass
+class ReportSettings:
+    out_dir: str = "reports"
+    experiment: str = "acopfbench"
+    sweep: Optional[str] = None  # restrict to sweeps: parent run ids or names, comma-separated; None: all
+    n_boot: int = 1000  # bootstrap replicates of each interval over seeds and test loads (acopfbench/reporting/intervals.py)
+    level: float = 0.95  # the intervals' confidence level
+    boot_seed: int = 0  # seed of the bootstrap (the report is reproducible from the same runs)
+
+
+@dataclass
+class ReportConfig:
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    report: ReportSettings = field(default_factory=ReportSettings)
+
+
+@dataclass
+class AtlasConfig:
+    """The settings of ``python -m acopfbench.atlas`` (``key=value`` arguments)."""
+
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    report: ReportSettings = field(default_factory=ReportSettings)
+    certify: bool = True  # certify each network's global at nominal load (SOC, then chordal SDP)
+
+
+def register() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=RunConfig)
+    cs.store(name="base_report", node=ReportConfig)

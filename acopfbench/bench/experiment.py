@@ -1,0 +1,172 @@
+"""One run: network -> labelled dataset -> training set -> method -> harness -> metrics.
+
+:func:`run` takes the composed configuration (see :mod:`acopfbench.app.schema`) and a run directory,
+and writes there ``metrics.json``, ``instances.parquet`` (one row per test load), the training
+curves (``curves.csv``) and the trained weights (``weights.pt``).  Tracking is left to the caller.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from acopfbench import __version__
+from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
+from acopfbench.grid.cases import load_case
+from acopfbench.bench.settings import check_run_settings
+from acopfbench.learning.train_config import TrainConfig
+from acopfbench.data.dataset import DatasetSpec, build_dataset
+from acopfbench.data.trainset import training_set
+from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.bench.harness import evaluate
+from acopfbench.learning.methods import Context, get_method
+from acopfbench.bench.metrics import compute
+from acopfbench.learning.models import History
+from acopfbench.core.progress import emit_metrics
+
+log = logging.getLogger(__name__)
+
+
+def case_settings(cfg, net) -> dict:
+    """Dataset size, load variation and Lagrangian solve of this run: the ``data`` group where set, otherwise the
+    network's ``case_defaults`` (the paper's sizes), otherwise ``other_case_defaults`` (all in
+    ``conf/config.yaml``)."""
+    defaults = cfg.case_defaults.get(net.name) or cfg.other_case_defaults
+    n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.n_samples
+    var = cfg.data.variation if cfg.data.variation is not None else defaults.variation
+    solve = cfg.data.get("lagrangian_solve")
+    solve = solve if solve is not None else defaults.get("lagrangian_solve", "flat")
+    return {"n_samples": int(n), "variation": float(var), "lagrangian_solve": str(solve)}
+
+
+def dataset_spec(cfg, net) -> DatasetSpec:
+    s = case_settings(cfg, net)
+    check_run_settings(cfg, s["n_samples"])
+    disc = DiscoverySettings.from_dict(dict(cfg.data.discovery)).as_dict()  # escalation keys only where not default
+    variants = list(cfg.data.lagrangian_variants)
+    mv = cfg.method.get("variant")
+    if mv and cfg.method.name in ("lagrangian", "lagrangian_relabel") and mv not in variants:
+        variants.append(mv)  # the targets this method trains on (cached per variant, computed on demand)
+    return DatasetSpec(net=net, n_samples=s["n_samples"], variation=s["variation"], seed=int(cfg.data.seed),
+                       lagrangian_variants=tuple(variants), certificate=cfg.data.certificate,
+                       discovery=disc, shard_size=int(cfg.data.shard_size),
+                       lagrangian_solve=s["lagrangian_solve"])
+
+
+def get_dataset(cfg, net, progress=None):
+    spec = dataset_spec(cfg, net)
+    cache = cfg.data.cache_dir or None
+    log.info("dataset %s: key %s, %d samples, variation %g: building or reading from the cache %s", net.name,
+             spec.key(), spec.n_samples, spec.variation, cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
+    ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
+                       scheduler_address=cfg.parallel.scheduler_address or None, progress=progress,
+                       need_local=float(cfg.get("local_frac", 0.0)) > 0)
+    log.info("dataset %s ready in %.1f s at %s: %s", net.name, ds.build_time_s, ds.path, ds.summary())
+    return spec, ds
+
+
+def _curves(info: dict) -> pd.DataFrame:
+    rows = []
+    for name, h in (info.get("curves") or {}).items():
+        if isinstance(h, History):
+            for e, tl in enumerate(h.train_loss):
+                rows.append({"model": name, "epoch": e, "train_loss": tl,
+                             "val_loss": h.val_loss[e] if e < len(h.val_loss) else np.nan})
+    return pd.DataFrame(rows)
+
+
+@dataclass
+class RunOutcome:
+    """What a run returns: its metrics (``metrics.json``; keys in :data:`acopfbench.bench.metrics.KEYS`)
+    and its context (``context.json``: network, dataset, training set, IPOPT options, version)."""
+
+    metrics: dict
+    context: dict
+
+
+def run(cfg, run_dir: str | Path, progress: bool | None = None) -> dict:
+    """Execute one configured run; returns its metrics (also written to ``metrics.json``)."""
+    return run_job(cfg, run_dir, progress).metrics
+
+
+def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcome:
+    """Execute one configured run: network -> dataset -> training set -> method -> harness ->
+    metrics, every result written to ``run_dir``."""
+    progress = sys.stderr.isatty() if progress is None else progress
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    check_run_settings(cfg)  # before the case is read or any dataset is built
+    net = load_case(cfg.case)
+    log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
+    spec, ds = get_dataset(cfg, net, progress=progress)
+    emit_metrics({"time.dataset_s": ds.build_time_s})
+    ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
+                      local_choice=cfg.data.local_choice)
+    ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
+                  ipopt_options=dict(cfg.solver.ipopt or {}))
+    params = {k: v for k, v in dict(cfg.method).items() if k != "name" and v is not None}
+    method = get_method(cfg.method.name)(params, ctx)
+    t0 = time.perf_counter()
+    info = method.fit(ts.train)
+    train_time = time.perf_counter() - t0
+    emit_metrics({"time.train_s": train_time})
+    pred = method.predict(ts.test)
+    df = evaluate(method, ts.test, ctx, pred, baselines=tuple(cfg.solver.baselines), progress=progress)
+    summary = ds.summary()
+    metrics = _run_metrics(compute(df, method.kind), info, {
+        "train_time_s": train_time,
+        "n_train": ts.info["n_train"], "n_local_train": ts.n_local,
+        "dataset_samples": summary["n_samples"], "dataset_branches": summary["n_branches"],
+        "dataset_certified_share": summary.get("certified_share", np.nan),
+        "dataset_build_time_s": ds.build_time_s,
+        "run_time_s": time.perf_counter() - t_start,
+    })
+    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
+               "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
+               "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
+               "n_samples": spec.n_samples, "variation": spec.variation}
+    _write_results(run_dir, df, info, method.models, metrics, context)
+    return RunOutcome(metrics, context)
+
+
+def _run_metrics(metrics: dict, info: dict, run_keys: dict) -> dict:
+    """The harness's metrics, the run's own keys and the numbers of the training info
+    (``train_<key>``), numpy scalars as Python floats."""
+    metrics = {**metrics, **run_keys}
+    for k, v in info.items():
+        if k != "curves" and isinstance(v, (int, float, np.integer, np.floating)):
+            metrics[f"train_{k}"] = float(v)
+    return {k: (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in metrics.items()}
+
+
+def _write_results(run_dir: Path, df: pd.DataFrame, info: dict, models: dict, metrics: dict, context: dict) -> None:
+    """``instances.parquet``, ``curves.csv``, ``weights.pt``, ``metrics.json`` and ``context.json``."""
+    df.to_parquet(run_dir / "instances.parquet", index=False)
+    curves = _curves(info)
+    if len(curves):
+        curves.to_csv(run_dir / "curves.csv", index=False)
+    if models:
+        import torch
+        torch.save({k: m.state_dict() for k, m in models.items() if hasattr(m, "state_dict")},
+                   run_dir / "weights.pt")
+    (run_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2, sort_keys=True))
+    (run_dir / "context.json").write_text(json.dumps(_clean(context), indent=2, sort_keys=True, default=str))
+
+
+def _clean(obj):
+    """NaN/inf -> None so that the JSON is standard."""
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj

@@ -1,0 +1,16 @@
+"""Labelled datasets: what defines one (the spec and its cache keys), the labels of each sampled load,
+the verified cache folder, the build driver, and the training sets drawn from a dataset.
+
+May import: ``core``, ``grid``, ``opf``, ``certify``, ``discovery``.  Public names (imported on first use): see :data:`__all__`.
+"""
+
+from acopfbench.core.lazy import exports
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    'spec': ['DatasetSpec'],
+    'dataset': ['LabelledDataset', 'build_dataset'],
+    'labelling': ['Branch', 'sample_loads', 'label_samples', 'lagrangian_targets'],
+    'store': ['DatasetStore'],
+    'trainset': ['TrainingSet', 'training_set', 'check_split'],
+    'state': ['dual_columns', 'stack_state'],
+})

@@ -1,0 +1,355 @@
+"""Labelling load samples: every solution branch continued to each load, the label guard, the
+certificate, and the partial-Lagrangian targets (run in the worker processes of a build).
+
+See :mod:`acopfbench.data.dataset` for the pipeline; this module holds steps 2 to 4:
+:func:`sample_loads` (the load sampler), :func:`label_samples` (the branches tracked by
+continuation, their statuses, the global label, the SOC certificate) and
+:func:`lagrangian_targets` (the second network's targets).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from acopfbench.opf.acopf import ACOPF, SolveResult, primal_start, warm_start
+from acopfbench.discovery.search import OBJ_RTOL, same_point
+from acopfbench.data.state import dual_columns
+from acopfbench.grid.network import Network
+from acopfbench.core.tolerances import CERTIFIED_GAP
+from acopfbench.data.spec import (ANCHOR_RTOL, ANCHOR_SAMPLES, LAGRANGIAN_SOLVES,  # noqa: F401  (re-exported)
+                                  LEGACY_CERTIFICATE, DatasetSpec)
+
+
+
+
+# ------------------------------------------------------------------------------------------------
+# sampling
+# ------------------------------------------------------------------------------------------------
+
+def sample_loads(net: Network, indices, variation: float, seed: int):
+    """Loads (pd, qd), each (len(indices), n_bus) p.u., of the given sample indices."""
+    indices = np.atleast_1d(np.asarray(indices, dtype=int))
+    if not (0 <= variation < 1):
+        raise ValueError(f"load variation must be in [0, 1), got {variation}")
+    f = np.empty((len(indices), net.n_bus))
+    for r, k in enumerate(indices):
+        f[r] = np.random.default_rng([int(seed), int(k)]).uniform(1 - variation, 1 + variation, net.n_bus)
+    return net.pd * f, net.qd * f
+
+
+# ------------------------------------------------------------------------------------------------
+# per-process models
+# ------------------------------------------------------------------------------------------------
+
+@dataclass
+class Branch:
+    """A solution branch at nominal load (the start of its continuation)."""
+
+    index: int
+    objective: float
+    found_by: str
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+
+_CONTEXT: dict = {}
+
+
+def spec_acopf(spec: DatasetSpec) -> ACOPF:
+    """The ACOPF of the spec's network, solving with ``spec.acopf_options`` unless a call overrides them."""
+    return ACOPF(spec.net, options=spec.acopf_options)
+
+
+def _context(spec: DatasetSpec):
+    """Per-process models, built once per dataset key and reused for every shard."""
+    key = spec.key()
+    ctx = _CONTEXT.get(key)
+    if ctx is None:
+        ctx = {"acopf": spec_acopf(spec), "lag": {}}
+        kind = spec.certificate_kind
+        if kind == LEGACY_CERTIFICATE:
+            from acopfbench.certify.relaxation import SOCRelaxation
+            ctx["soc"] = SOCRelaxation(spec.net)
+        elif kind:
+            from acopfbench.certify.certificate import Certifier
+            ctx["certifier"] = Certifier(spec.net, kinds=(kind,))
+        _CONTEXT.clear()
+        _CONTEXT[key] = ctx
+    return ctx
+
+
+# ------------------------------------------------------------------------------------------------
+# labelling
+# ------------------------------------------------------------------------------------------------
+
+def _track(nlp: ACOPF, branch: Branch, pd, qd, spec: DatasetSpec) -> tuple[SolveResult, str]:
+    """Continue ``branch`` to the load (pd, qd): primal-dual warm start from its nominal optimum,
+    then a primal start at its nominal voltages."""
+    res = nlp.solve(pd, qd, start=warm_start(None, spec.warm_options, kind="continuation",
+                                             x=branch.x, lam_x=branch.lam_x, lam_g=branch.lam_g))
+    if res.success:
+        return res, "warm"
+    va, vm, _, _ = nlp.unpack(branch.x)
+    res = nlp.solve(pd, qd, start=primal_start(nlp, vm, va, pd=pd, qd=qd, kind="continuation_primal"))
+    return res, "primal"
+
+
+def _nearest_nominal(objective: float, branches: list[Branch]) -> set[int]:
+    """Positions of the nominal branches whose objective is nearest to ``objective`` (ties within
+    the discovery's tolerance all count)."""
+    d = np.array([abs(objective - br.objective) for br in branches])
+    return {j for j in range(len(branches)) if d[j] <= d.min() + OBJ_RTOL * max(1.0, abs(objective))}
+
+
+def landed_on(b: int, tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> int | None:
+    """The label guard: the branch ``j != b`` whose KKT point the retry of branch ``b`` (any
+    attempt but the primal-dual continuation ``"warm"``: the primal start at its nominal voltages,
+    the flat start of the nominal global branch) reached instead of its own, or None.
+
+    The solution belongs to branch ``j`` when its objective is nearer to branch ``j``'s nominal
+    objective than to ``b``'s, or when it is the same point (objective and voltages,
+    :func:`~acopfbench.discovery.search.same_point`) as branch ``j``'s own continuation at this sample;
+    that continuation counts only when it succeeded and its objective is nearest to ``j``'s."""
+    res = tries[b][0]
+    near = _nearest_nominal(res.objective, branches)
+    if b not in near:
+        return min(near)
+    for j, (other, o_attempt) in enumerate(tries):
+        if (j != b and o_attempt == "warm" and other.success and j in _nearest_nominal(other.objective, branches)
+                and same_point(res, other)):
+            return j
+    return None
+
+
+def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetSpec) -> list[tuple[SolveResult, str]]:
+    """Every branch continued to the load (pd_, qd_): (result, attempt) per branch; the nominal
+    global branch falls back to the flat start."""
+    tries: list[tuple[SolveResult, str]] = []
+    for br in branches:
+        res, attempt = _track(nlp, br, pd_, qd_, spec)
+        if br.index == 0 and not res.success:
+            res, attempt = nlp.solve(pd_, qd_, start="flat"), "flat"
+        tries.append((res, attempt))
+    return tries
+
+
+def _branch_statuses(tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> list[tuple[SolveResult, str, str]]:
+    """(result, attempt, status) per branch: ``ok``, ``failed``, ``landed_on_branch_<j>`` (the
+    label guard, :func:`landed_on`) or ``merged_with_<j>`` (the same point as cheaper branch j)."""
+    results: list[tuple[SolveResult, str, str]] = []
+    for b, (res, attempt) in enumerate(tries):
+        status = "ok" if res.success else "failed"
+        if res.success:
+            j = landed_on(b, tries, branches) if attempt != "warm" else None
+            if j is not None:
+                status = f"landed_on_branch_{j}"
+            else:
+                for j, (other, _, ost) in enumerate(results):
+                    if ost == "ok" and same_point(res, other):
+                        status = f"merged_with_{j}"
+                        break
+        results.append((res, attempt, status))
+    return results
+
+
+def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float) -> dict:
+    """The certificate columns of one sample: ``lower_bound`` ($/h, NaN when none was obtained),
+    ``gap = (f_global - lower_bound) / f_global``, ``certified`` (gap <= CERTIFIED_GAP),
+    ``cert_relaxation`` (soc, sdp, or soc_ipopt for the legacy bound), ``cert_rigorous``,
+    ``cert_status`` (the solver's status) and ``cert_time_s`` (solve, plus the exact proof for
+    a rigorous bound).  The legacy bound also keeps its historical ``soc_status``, ``soc_time_s``."""
+    kind = spec.certificate_kind
+    if kind == LEGACY_CERTIFICATE:
+        rel = ctx["soc"].solve(pd_, qd_)
+        lb = rel.lower_bound if rel.success else np.nan
+        status, t = rel.status, rel.solve_time_s
+    else:
+        res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
+        lb = res.lower_bound if res.success else np.nan
+        status, t = res.status, res.solve_time_s + res.verify_time_s
+    gap = (f_global - lb) / f_global if np.isfinite(f_global) and np.isfinite(lb) else np.nan
+    out = {"lower_bound": lb, "gap": gap, "certified": bool(np.isfinite(gap) and gap <= CERTIFIED_GAP),
+           "cert_relaxation": kind, "cert_rigorous": kind != LEGACY_CERTIFICATE, "cert_status": status,
+           "cert_time_s": t}
+    if kind == LEGACY_CERTIFICATE:
+        out.update(soc_status=status, soc_time_s=t)
+    return out
+
+
+def _sample_row(ctx: dict, spec: DatasetSpec, k, pd_, qd_, results, have_global: bool, g_branch: int,
+                n_ok: int) -> dict:
+    """The samples-table row of sample ``k``, with its certificate when the spec asks for one."""
+    f_global = results[g_branch][0].objective if have_global else np.nan
+    srow = {"sample": int(k), "pd": pd_, "qd": qd_, "n_ok": n_ok, "global_branch": g_branch,
+            "f_global": f_global}
+    if spec.certificate_kind:
+        srow.update(_certificate(ctx, spec, pd_, qd_, f_global))
+    return srow
+
+
+def _solution_row(k, b: int, res: SolveResult, attempt: str, status: str, have_global: bool, g_branch: int,
+                  srow: dict | None = None) -> dict:
+    """The solutions-table row of branch ``b`` at sample ``k``.  With the sample's certificate
+    (``srow``) a successful solution also gets the two bounds on its suboptimality
+    ``(objective - f*) / objective`` (``f*`` the global optimum, which lies in
+    ``[lower_bound, f_global]``): at most ``bound_gap = (objective - lower_bound) / objective``
+    (for the global label, the sample's ``gap``) and at least ``suboptimality_at_least =
+    (objective - f_global) / objective`` (> 0 for a local label: it is proven suboptimal, the global
+    label being a feasible point to IPOPT's tolerance)."""
+    row = {
+        "sample": int(k), "branch": b, "status": status, "ipopt_status": res.status,
+        "success": bool(res.success), "attempt": attempt,
+        "label": ("global" if b == g_branch else "local") if status == "ok" and have_global else "none",
+        "objective": res.objective, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
+        "max_violation": res.max_violation,
+        "vm": res.vm, "va": res.va, "pg": res.pg, "qg": res.qg, "lam_p": res.lam_p, "lam_q": res.lam_q,
+        **dual_columns(res),
+    }
+    if srow is not None and "lower_bound" in srow:
+        ok = status == "ok" and np.isfinite(res.objective)
+        f, lb, fg = res.objective, srow["lower_bound"], srow["f_global"]
+        row["bound_gap"] = (f - lb) / f if ok and np.isfinite(lb) else np.nan
+        row["suboptimality_at_least"] = (f - fg) / f if ok and np.isfinite(fg) else np.nan
+    return row
+
+
+def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Label the samples ``indices``: (samples table, solutions table), see :mod:`acopfbench.data.dataset`.
+
+    Branch statuses: ``ok``; ``failed`` (IPOPT's status in ``ipopt_status``); ``merged_with_<j>``
+    (the same point as the cheaper branch ``j``: the branch vanished); ``landed_on_branch_<j>``
+    (a retry reached branch ``j``'s point, see :func:`landed_on`)."""
+    ctx = _context(spec)
+    nlp: ACOPF = ctx["acopf"]
+    pds, qds = sample_loads(spec.net, indices, spec.variation, spec.seed)
+    sample_rows, sol_rows = [], []
+    for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
+        results = _branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)
+        ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
+        have_global = bool(ok) and results[0][2] == "ok"
+        g_branch = min(ok, key=lambda t: t[1].objective)[0] if have_global else -1
+        srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok))
+        sample_rows.append(srow)
+        for b, (res, attempt, status) in enumerate(results):
+            sol_rows.append(_solution_row(k, b, res, attempt, status, have_global, g_branch, srow))
+    return frame(sample_rows), frame(sol_rows)
+
+
+# ------------------------------------------------------------------------------------------------
+# Lagrangian targets
+# ------------------------------------------------------------------------------------------------
+
+
+
+def lagrangian_anchors(spec: DatasetSpec, branches: list[Branch], lag) -> dict[int, list]:
+    """The anchors of the continuation solve, per branch position: the flat-start minimisers of
+    L_mu at the branch's nominal multipliers and at its multipliers of the first
+    :data:`ANCHOR_SAMPLES` samples (where the branch is ``ok``), keeping a candidate only when
+    continuation from the anchors already kept does not reach its L_mu (within
+    :data:`ANCHOR_RTOL`): one anchor per basin that the flat start finds nearby."""
+    ctx = _context(spec)
+    nlp: ACOPF = ctx["acopf"]
+    net = spec.net
+    cands: dict[int, list] = {b: [] for b in range(len(branches))}
+    for b, br in enumerate(branches):
+        r = nlp.solve(net.pd, net.qd, start=warm_start(None, spec.warm_options, kind="continuation",
+                                                        x=br.x, lam_x=br.lam_x, lam_g=br.lam_g))
+        if r.success:
+            cands[b].append((r.lam_p, r.lam_q, net.pd, net.qd))
+    idx = np.arange(ANCHOR_SAMPLES)
+    pds, qds = sample_loads(net, idx, spec.variation, spec.seed)
+    for pd_, qd_ in zip(pds, qds):
+        for b, (res, _, status) in enumerate(_branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)):
+            if status == "ok":
+                cands[b].append((res.lam_p, res.lam_q, pd_, qd_))
+    anchors: dict[int, list] = {}
+    for b, cs in cands.items():
+        kept = []
+        for mu_p, mu_q, pd_, qd_ in cs:
+            c = lag.solve(mu_p, mu_q, pd_, qd_)
+            if not c.success:
+                continue
+            reach = [lag.solve(mu_p, mu_q, pd_, qd_, warm=a) for a in kept]
+            if not any(t.success and t.value <= c.value + ANCHOR_RTOL * max(1.0, abs(c.value)) for t in reach):
+                kept.append(c)
+        anchors[b] = kept
+    return anchors
+
+
+def continued_minimiser(lag, anchors: list, mu_p, mu_q, pd_, qd_):
+    """The continuation solve of one target: from every anchor (primal-dual warm start), the
+    successful minimiser of lowest L_mu; the flat-start solve where none succeeds (or there is
+    no anchor).  Returns (result, start label: ``anchor<i>`` or ``flat``) with the iterations and
+    IPOPT times of every solve made summed into the result."""
+    tries = [lag.solve(mu_p, mu_q, pd_, qd_, warm=a) for a in anchors]
+    ok = [i for i, t in enumerate(tries) if t.success]
+    if ok:
+        i = min(ok, key=lambda j: tries[j].value)
+        best, label = tries[i], f"anchor{i}"
+    else:
+        best, label = lag.solve(mu_p, mu_q, pd_, qd_), "flat"
+        tries.append(best)
+    best.iterations = sum(t.iterations for t in tries)
+    best.solve_time_s = float(sum(t.solve_time_s for t in tries))
+    return best, label
+
+
+def lagrangian_targets(spec: DatasetSpec, solutions: pd.DataFrame, samples: pd.DataFrame, variant: str,
+                       branches: list[Branch] | None = None) -> pd.DataFrame:
+    """The partial-Lagrangian minimiser (variant ``variant``) at each successful solution's own
+    multipliers: one row per (sample, branch) of ``solutions``, columns ``lag_<variant>_*``; a row
+    whose solution failed is kept with status ``not_solved`` and NaN arrays.
+
+    ``spec.lagrangian_solve``: ``flat``, every minimiser from the variant's fixed start; or
+    ``continuation`` (needs ``branches``): from the branch's anchors (:func:`lagrangian_anchors`,
+    :func:`continued_minimiser`).  ``lag_<variant>_start`` records which start gave each target;
+    iterations and times are those of every solve the target took."""
+    from acopfbench.opf.lagrangian import make_lagrangian
+    ctx = _context(spec)
+    if variant not in ctx["lag"]:
+        ctx["lag"][variant] = make_lagrangian(spec.net, variant)
+    lag = ctx["lag"][variant]
+    cont = spec.lagrangian_solve == "continuation"
+    if cont:
+        if branches is None:
+            raise ValueError("data.lagrangian_solve=continuation: lagrangian_targets needs the nominal branches")
+        if variant not in ctx.setdefault("anchors", {}):
+            ctx["anchors"][variant] = lagrangian_anchors(spec, branches, lag)
+        anchors = ctx["anchors"][variant]
+    loads = samples.set_index("sample")
+    v = variant
+    rows = []
+    for r in solutions.itertuples():
+        row = {"sample": int(r.sample), "branch": int(r.branch)}
+        if r.status == "ok":
+            pd_, qd_ = loads.at[r.sample, "pd"], loads.at[r.sample, "qd"]
+            if cont:
+                lr, start = continued_minimiser(lag, anchors.get(int(r.branch), []), r.lam_p, r.lam_q, pd_, qd_)
+            else:
+                lr = lag.solve(r.lam_p, r.lam_q, pd_, qd_)
+                start = lr.start
+            row.update({f"lag_{v}_status": lr.status, f"lag_{v}_success": bool(lr.success),
+                        f"lag_{v}_iterations": lr.iterations, f"lag_{v}_time_s": lr.solve_time_s,
+                        f"lag_{v}_start": start,
+                        f"lag_{v}_vm": lr.vm, f"lag_{v}_va": lr.va, f"lag_{v}_pg": lr.pg, f"lag_{v}_qg": lr.qg})
+        else:
+            nanv, nang = np.full(spec.net.n_bus, np.nan), np.full(spec.net.n_gen, np.nan)
+            row.update({f"lag_{v}_status": "not_solved", f"lag_{v}_success": False, f"lag_{v}_iterations": -1,
+                        f"lag_{v}_time_s": np.nan, f"lag_{v}_start": "",
+                        f"lag_{v}_vm": nanv, f"lag_{v}_va": nanv,
+                        f"lag_{v}_pg": nang, f"lag_{v}_qg": nang})
+        rows.append(row)
+    return frame(rows)
+
+
+def frame(rows: list[dict]) -> pd.DataFrame:
+    """A table of ``rows``, array cells as float arrays."""
+    df = pd.DataFrame(rows)
+    for c in df.columns:
+        if len(df) and isinstance(df[c].iloc[0], np.ndarray):
+            df[c] = [np.asarray(v, dtype=float) for v in df[c]]
+    return df

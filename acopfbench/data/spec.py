@@ -1,0 +1,169 @@
+"""What defines a labelled dataset's content, and its cache keys.
+
+A :class:`DatasetSpec` holds every setting that changes what a dataset contains (network, load
+sampler, solver options, relaxation, discovery settings, schema and package version) plus its size;
+:meth:`DatasetSpec.key` hashes the content (not the size, so a larger dataset reuses the shards of a
+smaller one) and names the dataset's folder in the cache; each Lagrangian variant's targets have
+their own key (:meth:`DatasetSpec.variant_key`), which covers the labels' key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from acopfbench import __version__
+from acopfbench.opf import lagrangian
+from acopfbench.certify import relaxation
+from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS, WARM_START_OPTIONS
+from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.core.errors import ConfigError
+from acopfbench.grid.network import Network
+from acopfbench.certify.relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
+
+#: ``data.certificate=true``: the historical bound, IPOPT's primal objective of the SOC relaxation
+#: (:mod:`acopfbench.certify.relaxation`) -- *not rigorous* (an approximately optimal primal point's cost);
+#: kept so that datasets cached with it keep their key, and recorded with ``cert_rigorous=False``.
+LEGACY_CERTIFICATE = "soc_ipopt"
+
+#: Samples whose own flat-start minimisers join the nominal one as anchors of the continuation
+#: solve (``data.lagrangian_solve=continuation``): the first ones of every dataset of the network,
+#: so every worker computes the same anchors, whatever shard it labels and whatever the size.
+ANCHOR_SAMPLES = 4
+
+#: How much lower (relative) a candidate anchor's L_mu must be than what the anchors kept so far
+#: reach from it by continuation, for it to add a basin.
+ANCHOR_RTOL = 1e-6
+
+#: ``data.lagrangian_solve``: ``flat`` (every target from the fixed flat start) or ``continuation``.
+LAGRANGIAN_SOLVES = ("flat", "continuation")
+
+#: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
+SCHEMA_VERSION = 2
+
+
+@dataclass
+class DatasetSpec:
+    """Everything that defines a dataset's content (its hash is the cache key), plus its size."""
+
+    net: Network = field(repr=False)
+    n_samples: int = 4000
+    variation: float = 0.01
+    seed: int = 0
+    lagrangian_variants: tuple[str, ...] = ("faithful",)
+    #: "soc" | "sdp": a rigorous bound (:mod:`acopfbench.certify.certificate`); False: none; True: the legacy
+    #: non-rigorous IPOPT SOC bound (:data:`acopfbench.data.labelling.LEGACY_CERTIFICATE`)
+    certificate: bool | str = "soc"
+    discovery: dict = field(default_factory=lambda: DiscoverySettings().as_dict())
+    acopf_options: dict = field(default_factory=lambda: dict(ACOPF_IPOPT_OPTIONS))
+    warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
+    shard_size: int = 100
+    #: how the Lagrangian targets are minimised: "flat" (each from the variant's fixed start) or
+    #: "continuation" (from anchors, :func:`acopfbench.data.labelling.lagrangian_targets`)
+    lagrangian_solve: str = "flat"
+
+    def __post_init__(self):
+        if self.lagrangian_solve not in LAGRANGIAN_SOLVES:
+            raise ConfigError(f"data.lagrangian_solve={self.lagrangian_solve!r}: valid: {', '.join(LAGRANGIAN_SOLVES)}")
+        check_count("data.n_samples", self.n_samples)
+        check_count("data.shard_size", self.shard_size)
+        self.certificate = certificate_choice(self.certificate)
+        if not 0 <= self.variation < 1:
+            raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
+                              f"so v must be in [0, 1)")
+
+    def content(self) -> dict:
+        """The content-defining settings (JSON-serialisable)."""
+        return {
+            "schema": SCHEMA_VERSION,
+            "package_version": __version__,
+            "network": self.net.fingerprint(),
+            "case": self.net.name,
+            "sampler": {"kind": "uniform_per_bus", "variation": self.variation, "seed": self.seed},
+            "acopf_options": self.acopf_options,
+            "warm_options": self.warm_options,
+            "certificate": self.certificate,
+            "relaxation": self._relaxation_content(),
+            "discovery": self.discovery,
+            "shard_size": self.shard_size,
+        }
+
+    @property
+    def certificate_kind(self) -> str:
+        """"soc", "sdp", "soc_ipopt" (the legacy bound of ``certificate=True``) or "" (none)."""
+        if self.certificate is True:
+            return LEGACY_CERTIFICATE
+        return self.certificate or ""
+
+    def _relaxation_content(self):
+        if self.certificate is True:  # the legacy bound: its historical content, so old caches keep their key
+            return _relaxation_settings()
+        if not self.certificate:
+            return None
+        from acopfbench.certify.certificate import relaxation_settings
+        return {**relaxation_settings(self.certificate), "formulation_version": RELAXATION_VERSION}
+
+    def key(self) -> str:
+        """Cache key of the labels (ACOPF branches and certificates); Lagrangian targets have their own."""
+        return _hash(self.content(), 16)
+
+    def variant_content(self, variant: str) -> dict:
+        if variant not in lagrangian.VARIANTS:
+            raise ValueError(f"unknown Lagrangian variant {variant!r}; valid: {', '.join(lagrangian.VARIANTS)}")
+        out = {"labels": self.key(), "variant": variant, "settings": _jsonable(lagrangian.VARIANTS[variant]),
+               "ipopt": lagrangian.LAGRANGIAN_IPOPT_OPTIONS}
+        if self.lagrangian_solve != "flat":  # absent for the flat solve: its keys keep their value
+            out["solve"] = {"kind": self.lagrangian_solve, "anchor_samples": ANCHOR_SAMPLES,
+                            "anchor_rtol": ANCHOR_RTOL, "options": lagrangian.CONTINUATION_OPTIONS}
+        return out
+        # lagrangian.LAGRANGIAN_VERSION joins this content when a dataset can choose the split solve
+        # (opt-in, not a dataset setting yet): the default joint solve gives the targets as before
+
+    def variant_key(self, variant: str) -> str:
+        """Cache key of one variant's Lagrangian targets (covers the labels' key)."""
+        return _hash(self.variant_content(variant), 12)
+
+
+#: The values of ``data.certificate`` (besides false and the legacy true).
+CERTIFICATE_CHOICES = ("soc", "sdp")
+
+
+def check_count(key: str, value) -> int:
+    """``data.n_samples`` or ``data.shard_size`` (``key``): an integer >= 1, else :class:`ConfigError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the number of load samples"
+                          f"{' per Parquet shard' if key == 'data.shard_size' else ''})")
+    return int(value)
+
+
+def certificate_choice(value) -> bool | str:
+    """``data.certificate`` normalised: "soc" or "sdp" (rigorous), False (none), True (legacy,
+    not rigorous); a :class:`ConfigError` naming the key and the valid values otherwise."""
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, str):
+        v = value.strip().lower()
+        if v in CERTIFICATE_CHOICES:
+            return v
+        if v in ("false", "none", "off", "no", ""):
+            return False
+        if v in ("true", "soc_ipopt"):
+            return True
+    raise ConfigError(f"data.certificate={value!r}: expected one of {', '.join(CERTIFICATE_CHOICES)} (a rigorous "
+                      f"lower bound per sample), false (none) or true (the legacy IPOPT SOC bound, not rigorous)")
+
+
+def _hash(content: dict, n: int) -> str:
+    """First ``n`` hex digits of the SHA-256 of ``content`` as sorted-key JSON."""
+    return hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:n]
+
+
+def _relaxation_settings() -> dict:
+    return {"kind": "soc_jabr", "ipopt": relaxation.SOC_IPOPT_OPTIONS, "version": RELAXATION_VERSION}
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))

@@ -1,0 +1,168 @@
+"""Training and test sets of a labelled dataset with an exact share of strictly local labels.
+
+(:func:`training_set`, re-exported by :mod:`acopfbench.data.dataset`.)  The samples without a global
+label are skipped (counted in ``info``); the test split is always labelled global.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from acopfbench.core.errors import ConfigError, DatasetError
+
+log = logging.getLogger(__name__)
+
+if TYPE_CHECKING:
+    from acopfbench.data.dataset import LabelledDataset
+
+
+@dataclass
+class TrainingSet:
+    """Training and test split of a labelled dataset with a given share of strictly local labels.
+
+    ``train`` / ``test`` hold one row per sample with the chosen label's solution columns and
+    ``label`` ("global" or "local") and ``label_branch``; the test split is labelled with the
+    global solution and carries ``f_global``.
+    """
+
+    train: pd.DataFrame
+    test: pd.DataFrame
+    local_frac: float
+    n_local: int
+    info: dict
+
+
+def _sizes(n: int, test_frac: float) -> tuple[int, int]:
+    n_test = int(round(test_frac * n))
+    return n - n_test, n_test
+
+
+def min_samples(test_frac: float) -> int:
+    """The fewest samples whose split at ``test_frac`` leaves at least one training and one test
+    sample (``n_test = round(test_frac * n)``)."""
+    n = max(2, math.floor(0.5 / max(min(test_frac, 1 - test_frac), 1e-12)) - 1)
+    while min(_sizes(n, test_frac)) < 1:
+        n += 1
+    return n
+
+
+def check_local_frac(value) -> float:
+    """``local_frac`` as a float, or :class:`ConfigError` outside [0, 1]."""
+    if not 0.0 <= float(value) <= 1.0:
+        raise ConfigError(f"local_frac={value}: expected a share in [0, 1] "
+                          "(the fraction of training loads labelled with a strictly local solution)")
+    return float(value)
+
+
+def check_test_frac(value) -> float:
+    """``data.test_frac`` as a float, or :class:`ConfigError` outside (0, 1)."""
+    if not 0.0 < float(value) < 1.0:
+        raise ConfigError(f"data.test_frac={value!r}: expected a share in (0, 1) "
+                          "(the share of samples held out for testing)")
+    return float(value)
+
+
+def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> tuple[int, int]:
+    """(n_train, n_test) of ``n`` samples with a global label at ``test_frac``; :class:`ConfigError`
+    for a test_frac outside (0, 1), :class:`DatasetError` when either set would be empty (with the
+    minimum ``data.n_samples``).  Callers may run it before building a dataset."""
+    test_frac = check_test_frac(test_frac)
+    n_train, n_test = _sizes(n, test_frac)
+    if min(n_train, n_test) < 1:
+        need = min_samples(test_frac)
+        why = (f" ({dropped} of the dataset's {n + dropped} samples have no global label and are not used)"
+               if dropped else "")
+        raise DatasetError(
+            f"{case}: {n} samples with a global label{why} split at data.test_frac={test_frac} leave {n_train} "
+            f"training and {n_test} test samples; both sets need at least one: use data.n_samples >= "
+            f"{need + dropped} (at least {need} samples with a global label) or another data.test_frac")
+    return n_train, n_test
+
+
+def _fit_local_share(train_ids: np.ndarray, has_local: np.ndarray, local_frac: float, rng, case: str):
+    """(training ids, number of local labels) with exactly ``round(local_frac * n)`` local labels.
+
+    Where the split's samples with a strictly local solution are too few for that share (a local
+    optimum that vanishes on part of the load range, as on WB2), the share is kept exact on a
+    smaller training set: samples without a local solution (which could only carry the global
+    label) are left out, chosen with the seed, until the share fits.  No local solution at all is a
+    :class:`DatasetError`."""
+    n = len(train_ids)
+    n_cand = int(has_local.sum())
+    if int(round(local_frac * n)) <= n_cand:
+        return train_ids, int(round(local_frac * n))
+    if n_cand == 0:
+        raise DatasetError(
+            f"{case}: local_frac={local_frac} needs training samples with a strictly local solution, but none "
+            f"of the {n} training samples has one (see the dataset summary for failed or vanished branches)")
+    m = n
+    while int(round(local_frac * m)) > n_cand:
+        m -= 1
+    global_only = np.flatnonzero(~has_local)
+    drop = set(rng.choice(global_only, size=n - m, replace=False).tolist())
+    keep = np.array([i not in drop for i in range(n)])
+    return train_ids[keep], int(round(local_frac * m))
+
+
+def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_frac: float = 0.1,
+                 local_choice: str = "worst") -> TrainingSet:
+    """Exactly ``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
+    with ``seed`` among the samples that have one), the rest the global one; the test split
+    (``test_frac``) always carries the global label.  ``local_choice``: "worst" (the highest-cost
+    local solution, as the paper does for the 118-bus network) or "random"."""
+    case = ds.meta.get("content", {}).get("case", "?")
+    check_local_frac(local_frac)
+    if local_choice not in ("worst", "random"):
+        raise ConfigError(f"data.local_choice: local_choice must be 'worst' or 'random', got {local_choice!r}")
+    ds.require_global()
+    rng = np.random.default_rng(seed)
+    smp = ds.samples[ds.samples.global_branch >= 0].reset_index(drop=True)
+    dropped = int(len(ds.samples) - len(smp))
+    _, n_test = check_split(len(smp), test_frac, case, dropped)
+    perm = rng.permutation(len(smp))
+    test_ids = smp["sample"].to_numpy()[perm[:n_test]]
+    train_ids = smp["sample"].to_numpy()[perm[n_test:]]
+    sol = ds.solutions
+    ok = sol[sol.status == "ok"]
+    glob = ok[ok.label == "global"].set_index("sample")
+    loc = ok[ok.label == "local"]
+    if local_choice == "worst":
+        loc = loc.sort_values(["sample", "objective"]).groupby("sample").tail(1).set_index("sample")
+    else:
+        loc = loc.groupby("sample").sample(n=1, random_state=seed).set_index("sample")
+    has_local = np.isin(train_ids, loc.index.to_numpy())
+    n_split = len(train_ids)
+    candidates = train_ids[has_local]
+    train_ids, n_local = _fit_local_share(train_ids, has_local, local_frac, rng, case)
+    n_train = len(train_ids)
+    if n_train < n_split:
+        log.warning("%s: only %d of %d training samples have a strictly local solution; local_frac=%s is kept "
+                    "exact on %d training samples (%d samples without a local solution left out)",
+                    case, len(candidates), n_split, local_frac, n_train, n_split - n_train)
+    local_ids = set(rng.choice(candidates, size=n_local, replace=False).tolist()) if n_local else set()
+    rows = []
+    for sid in train_ids:
+        src = loc.loc[sid] if sid in local_ids else glob.loc[sid]
+        r = src.to_dict()
+        r["sample"] = int(sid)
+        r["label_branch"] = int(src["branch"])
+        rows.append(r)
+    train = pd.DataFrame(rows)
+    test = glob.loc[test_ids].reset_index()
+    test["label_branch"] = test["branch"]
+    s_idx = ds.samples.set_index("sample")
+    for df in (train, test):
+        df["pd"] = [s_idx.at[s, "pd"] for s in df["sample"]]
+        df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
+        df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
+    info = {"n_train": n_train, "n_test": int(n_test), "n_local": n_local, "local_frac": local_frac,
+            "n_train_split": n_split, "train_left_out_without_local": n_split - n_train,
+            "samples_without_global": dropped, "train_with_local_available": int(has_local.sum()),
+            "local_choice": local_choice, "seed": seed}
+    return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info)

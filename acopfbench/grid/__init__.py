@@ -1,0 +1,13 @@
+"""Networks in and out: the MATPOWER reader and writer (no eval), the per-unit :class:`Network`,
+its validation, and the bundled cases with their name registry.
+
+May import: ``core``.  Public names (imported on first use): see :data:`__all__`.
+"""
+
+from acopfbench.core.lazy import exports
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    'matpower': ['MatpowerCase', 'read_case', 'write_case'],
+    'network': ['Network', 'read_network', 'from_case'],
+    'cases': ['load_case', 'ALIASES'],
+})

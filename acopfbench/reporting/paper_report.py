@@ -1,0 +1,281 @@
+"""Regenerate the paper's figures and a results table from tracked runs.
+
+    python -m acopfbench.report [tracking.uri=sqlite:///runs/mlflow.db] [report.out_dir=reports]
+                                [report.sweep=<parent run id or name>[,<another>]] [report.n_boot=1000]
+
+Reads the FINISHED runs of the MLflow experiment (the latest per case, method, local_frac and seed,
+optionally only the children of the sweeps named), aggregates each point over its seeds (mean and
+a 95 % bootstrap interval over seeds and test loads: :mod:`acopfbench.reporting.intervals`) and writes the
+paper's figures (:mod:`acopfbench.reporting.paper_figures`: ``fig_22bus_cost_ratio``, ``fig_39bus_ipopt_time``,
+``fig_118bus_cost_ratio``, ``fig_2bus_geometry``, each as PNG and PDF with a CSV of the plotted
+data), ``runs.csv`` (one row per run), ``points.csv`` (one row per point, with intervals) and
+``REPORT.md``, whose sections are :data:`SECTIONS`: the table, the paper's claims with their
+intervals (:mod:`acopfbench.reporting.claims`), the geometry, the figures, ``NOTES.md``.  Bundled case
+aliases (``22``) are named as the registry (:data:`acopfbench.grid.cases.ALIASES`) names them.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from acopfbench.reporting.run_reader import latest, open_experiment, sweep_ids
+from acopfbench.grid.cases import ALIASES
+from acopfbench.reporting.paper_figures import TwoBus, fig_2bus, fig_39_time, fig_cost_ratio, instances  # noqa: F401  (re-exported)
+from acopfbench.reporting.intervals import aggregate, fmt
+
+log = logging.getLogger(__name__)
+
+# ---------------------------------------------------------------------------------------------
+# reading runs
+# ---------------------------------------------------------------------------------------------
+
+def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
+    """One row per FINISHED child run, the latest per case, method, local_frac and seed: params
+    case/method/local_frac/seed, all metrics, run id, dir."""
+    client, exp_id = open_experiment(uri, experiment, "run some experiments first")
+    runs = client.search_runs([exp_id], max_results=50000)
+    parents = set(sweep_ids(runs, sweep, f"experiment {experiment!r}"))
+    rows = []
+    for r in runs:
+        if r.info.status != "FINISHED" or r.data.tags.get("acopfbench.kind") == "sweep":
+            continue
+        if parents and r.data.tags.get("mlflow.parentRunId") not in parents:
+            continue
+        p = r.data.params
+        if "method" not in p:
+            continue
+        rows.append({"run_id": r.info.run_id, "start_time": r.info.start_time,
+                     "case": _case_name(p.get("case", "")), "method": method_label(p),
+                     "local_frac": float(p.get("local_frac", "nan")), "seed": _seed(p.get("seed")),
+                     "n_samples": p.get("n_samples"), "output_map": p.get("method.output_map"),
+                     "artifact_uri": r.info.artifact_uri,
+                     "run_dir": r.data.tags.get("run_dir"), **r.data.metrics})
+    keys = ["case", "method", "local_frac", "seed"]
+    df = latest(rows, keys)
+    return df.sort_values(keys).reset_index(drop=True) if len(df) else df
+
+
+def _seed(s) -> int:
+    """A run's seed param as an int (runs logged before the seed was a param: 0, the default)."""
+    try:
+        return int(s)
+    except (TypeError, ValueError):
+        return 0
+
+
+def method_label(params: dict) -> str:
+    """Method name, with its Lagrangian variant when not the faithful one and '+dual' when the
+    multipliers are passed too: e.g. ``lagrangian[diffbound]``, ``lagrangian_relabel+dual``."""
+    m = params.get("method", params.get("method.name", "?"))
+    v = params.get("method.variant")
+    if v not in (None, "None", "faithful") and m in ("lagrangian", "lagrangian_relabel", "iterative"):
+        m = f"{m}[{v}]"
+    if params.get("method.dual") == "True" and m.startswith("lagrangian_relabel"):
+        m += "+dual"
+    return m
+
+
+def _case_name(c: str) -> str:
+    c = str(c)
+    return ALIASES.get(c, Path(c).stem if c.endswith(".m") else c)
+
+
+# ---------------------------------------------------------------------------------------------
+# the report: a list of sections
+# ---------------------------------------------------------------------------------------------
+
+PAPER = {
+    "case22loop": "local solution 30 % above the global; Algorithm 1 at the global cost for every local fraction; "
+                  "baseline cost rises with the local fraction",
+    "case39": "a single solution; learned start 12 % faster on average than a random Gaussian start",
+    "case118mod": "three solutions, the worst 39 % above the global; Algorithm 1 global for local fractions "
+                  "0.5, 0.75, 1; baseline above global and rising",
+}
+
+#: the table's columns: (header, metric, decimals)
+TABLE = [("cost ratio mean", "cost_ratio_mean", 4), ("cost ratio max", "cost_ratio_max", 4),
+         ("global rate", "global_rate", 3), ("convergence", "convergence_rate", 3),
+         ("speed-up vs random (mean)", "speedup_vs_random_mean", 3),
+         ("iter ratio vs flat (median)", "iter_ratio_vs_flat_median", 2), ("Baker after PF", "pf_cost_ratio_mean", 4),
+         ("max violation [p.u.]", "max_violation", 3)]
+
+ORDER = {"case22loop": 0, "case39": 1, "case118mod": 2}
+
+
+@dataclass
+class ReportContext:
+    """What a section of REPORT.md reads: the runs (one row per run), the points (one row per
+    case, method and local_frac, aggregated over seeds: :func:`acopfbench.reporting.intervals.aggregate`), the
+    figures written, the 2-bus geometry, the tracking URI and the output folder."""
+
+    runs: pd.DataFrame
+    points: pd.DataFrame
+    out: Path
+    uri: str = ""
+    figures: list[str] = field(default_factory=list)
+    geometry: dict = field(default_factory=dict)
+    notes: str = ""
+    level: float = 0.95
+
+
+def _sorted_points(pts: pd.DataFrame) -> pd.DataFrame:
+    if not len(pts):
+        return pts
+    return pts.assign(_o=pts.case.map(ORDER).fillna(9)).sort_values(["_o", "case", "method", "local_frac"])
+
+
+def section_header(ctx: ReportContext) -> list[str]:
+    seeds = sorted({str(s) for s in ctx.runs.get("seed", pd.Series(dtype=object)).dropna()}) if len(ctx.runs) else []
+    many = len(ctx.points) and int(ctx.points.n_seeds.max()) > 1
+    lines = ["# acopfbench report", "",
+             "Generated by `python -m acopfbench.report` from the tracked runs; every number below is read "
+             "from a run's `metrics.json` as logged to MLflow, or recomputed from its per-test-load results "
+             "(`instances.parquet`).", ""]
+    lines.append(f"{len(ctx.runs)} runs, {len(ctx.points)} points (case, method, local fraction), seeds "
+                 f"{', '.join(seeds) or '-'}.")
+    if many:
+        lines.append(f"Each number is the mean over a point's seeds, with its {ctx.level:.0%} interval in brackets: "
+                     "a two-stage percentile bootstrap over seeds and, within each seed, its test loads "
+                     "(`acopfbench/reporting/intervals.py`); `seeds` gives how many seeds each point holds. A point with one "
+                     "seed has no interval (its number alone, as that run logged it).")
+    else:
+        lines.append("One seed per point: the numbers are those of the runs, without intervals (a sweep over "
+                     "`seed=0,1,2,3,4` gives each its interval over seeds and test loads).")
+    return lines + [""]
+
+
+def section_table(ctx: ReportContext) -> list[str]:
+    lines = ["## Our numbers beside the paper's", "",
+             "| network | method | local frac | " + " | ".join(h for h, _, _ in TABLE) + " | n test | seeds |",
+             "|---|---|---|" + "---|" * len(TABLE) + "---|---|"]
+    for _, r in _sorted_points(ctx.points).iterrows():
+        cells = [fmt(r, m, nd) for _, m, nd in TABLE]
+        lines.append(f"| {r.case} | {r.method} | {r.local_frac:.2f} | " + " | ".join(cells) +
+                     f" | {int(r.get('n_test', 0) or 0)} | {int(r.n_seeds)} |")
+    return lines + [""] + _mapping_note(ctx.runs)
+
+
+def _mapping_note(runs: pd.DataFrame) -> list[str]:
+    """Which output mapping produced the baker2020 numbers (``method.output_map`` of its runs)."""
+    if not len(runs) or "output_map" not in runs:
+        return []
+    b = runs[runs.method.str.startswith("baker2020")]
+    if not len(b):
+        return []
+    counts = b.output_map.fillna("not logged").astype(str).value_counts()
+    return ["baker2020's output mapping (`method.output_map`): " + ", ".join(f"{k} in {v} runs" for k, v in counts.items())
+            + " (`bounds`: the paper's sigmoid onto the variables' bounds; `labels`: onto the bounds "
+              "intersected with the training labels' range widened by a margin).", ""]
+
+
+def section_claims(ctx: ReportContext) -> list[str]:
+    from acopfbench.reporting.claims import claims_section
+    return claims_section(ctx.points, ctx.level)
+
+
+def section_paper(ctx: ReportContext) -> list[str]:
+    return ["## The paper's claims", ""] + [f"- **{k}**: {v}" for k, v in PAPER.items()] + [""]
+
+
+def section_geometry(ctx: ReportContext) -> list[str]:
+    g = ctx.geometry
+    if not g:
+        return []
+    return ["## 2-bus geometry (section IV)", "",
+            f"Parameters {json.dumps(g['params'])}: global theta = {g['theta_global']:.4f}, "
+            f"strict local theta = {g['theta_local']:.4f}; argmin of L_mu at the local multiplier = "
+            f"{g['argmin_L_mu_local']:.4f}, at the global multiplier = {g['argmin_L_mu_global']:.4f} "
+            "(computed, not learned: no seed, no interval).", ""]
+
+
+def section_figures(ctx: ReportContext) -> list[str]:
+    lines = ["## Figures", ""]
+    if len(ctx.points) and int(ctx.points.n_seeds.max()) > 1:
+        lines += [f"Error bars: the {ctx.level:.0%} intervals of the table (over seeds and test loads).", ""]
+    return lines + [f"![{f}]({f})" for f in ctx.figures if f.endswith(".png")] + [""]
+
+
+def section_notes(ctx: ReportContext) -> list[str]:
+    return [ctx.notes] if ctx.notes else []
+
+
+#: REPORT.md's sections in order, each ``f(ReportContext) -> list of Markdown lines``; another
+#: section (e.g. an atlas) is added by inserting its function here or passing ``sections=``.
+SECTIONS: list[Callable[[ReportContext], list[str]]] = [section_header, section_table, section_claims,
+                                                         section_paper, section_geometry, section_figures,
+                                                         section_notes]
+
+
+def write_report(ctx: ReportContext, sections: list | None = None) -> Path:
+    lines: list[str] = []
+    for sec in sections if sections is not None else SECTIONS:
+        lines += sec(ctx)
+    p = ctx.out / "REPORT.md"
+    p.write_text("\n".join(lines).rstrip("\n") + "\n")
+    return p
+
+
+def sweep_parents(uri: str, experiment: str, sweep: str | None) -> list[str]:
+    """The parent run ids that ``sweep`` (ids, id prefixes or run names, comma-separated) names."""
+    if not sweep:
+        return []
+    from mlflow.tracking import MlflowClient
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return []
+    runs = client.search_runs([exp.experiment_id], "tags.`acopfbench.kind` = 'sweep'", max_results=50000)
+    wants = [w.strip() for w in str(sweep).split(",")]
+    return [r.info.run_id for r in runs if any(r.info.run_id.startswith(w) or r.info.run_name == w for w in wants)]
+
+
+def log_to_sweeps(uri: str, experiment: str, sweep: str | None, out: Path) -> list[str]:
+    """Log the report's figures, tables and REPORT.md to the parent run of each sweep it covers
+    (artifact folder ``report/``); returns those run ids."""
+    from acopfbench.tracking.tracker import Tracker
+    ids = sweep_parents(uri, experiment, sweep)
+    for rid in ids:
+        t = Tracker(True, uri, experiment)
+        t.run_id = rid
+        t.log_artifacts_to(out, "report")
+    if ids:
+        log.info("report logged to the sweep parent run(s) %s", ", ".join(ids))
+    return ids
+
+
+def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None = None,
+             log_to_parent: bool = True, n_boot: int = 1000, level: float = 0.95, boot_seed: int = 0,
+             sections: list | None = None) -> dict:
+    """Figures, CSVs and REPORT.md in ``out_dir`` from the tracked runs (only those of ``sweep``
+    when given; the report is then also logged to the sweep's parent run).  ``n_boot``, ``level``
+    and ``boot_seed``: the intervals' bootstrap (:func:`acopfbench.reporting.intervals.aggregate`);
+    ``sections``: REPORT.md's sections (default :data:`SECTIONS`)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = load_runs(uri, experiment, sweep)
+    points = aggregate(runs, lambda r: instances(r, uri), n_boot=n_boot, seed=boot_seed, level=level)
+    figures = []
+    figures += fig_cost_ratio(points, "case22loop", out, "22-bus: cost against training-set quality")
+    figures += fig_39_time(runs, uri, out, n_boot=n_boot, level=level, seed=boot_seed)
+    figures += fig_cost_ratio(points, "case118mod", out, "118-bus: cost against training-set quality")
+    gfiles, geometry = fig_2bus(out)
+    figures += gfiles
+    if len(runs):
+        runs.drop(columns=["artifact_uri"], errors="ignore").to_csv(out / "runs.csv", index=False)
+        _sorted_points(points).drop(columns=["_o"], errors="ignore").to_csv(out / "points.csv", index=False)
+    notes_file = out / "NOTES.md"
+    notes = notes_file.read_text() if notes_file.exists() else ""
+    ctx = ReportContext(runs=runs, points=points, out=out, uri=uri, figures=figures, geometry=geometry,
+                        notes=notes, level=level)
+    rep = write_report(ctx, sections)
+    logged = log_to_sweeps(uri, experiment, sweep, out) if log_to_parent else []
+    n_seeds = {int(k): int(v) for k, v in points.n_seeds.value_counts().items()} if len(points) else {}
+    log.info("report: %d runs, %d points (seeds per point: %s) -> %s", len(runs), len(points), n_seeds, rep)
+    return {"runs": int(len(runs)), "points": int(len(points)), "seeds_per_point": n_seeds,
+            "figures": [f for f in figures if f.endswith(".png")], "report": str(rep), "logged_to": logged}

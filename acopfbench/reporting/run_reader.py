@@ -1,0 +1,40 @@
+"""Reading tracked runs back from MLflow: the one reader that the paper report and the atlas share
+(the experiment, the sweeps named by id or name, the latest run per point)."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from acopfbench.core.errors import ReportError
+
+
+def open_experiment(uri: str, experiment: str, hint: str):
+    """``(client, experiment_id)`` of ``experiment`` at ``uri``; :class:`ReportError` (with ``hint``,
+    the command that makes runs) when there is none."""
+    from mlflow.tracking import MlflowClient
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        raise ReportError(f"no MLflow experiment {experiment!r} at {uri}; {hint}")
+    return client, exp.experiment_id
+
+
+def sweep_ids(candidates, sweep: str | None, where: str) -> list[str]:
+    """The run ids among ``candidates`` (MLflow runs) that ``sweep`` names: run ids, id prefixes or
+    run names, comma-separated; :class:`ReportError` for a name that matches none (``where``
+    says where they were looked for)."""
+    out: list[str] = []
+    for want in [w.strip() for w in str(sweep or "").split(",") if w.strip()]:
+        ids = [r.info.run_id for r in candidates if r.info.run_id.startswith(want) or r.info.run_name == want]
+        if not ids:
+            raise ReportError(f"no sweep run {want!r} in {where}")
+        out += ids
+    return out
+
+
+def latest(rows: list[dict], keys: list[str]) -> pd.DataFrame:
+    """The latest row (by ``start_time``) per ``keys``: a rerun replaces an earlier run."""
+    df = pd.DataFrame(rows)
+    if not len(df):
+        return df
+    return df.sort_values("start_time").groupby(keys, as_index=False, dropna=False).last()

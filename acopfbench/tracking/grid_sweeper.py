@@ -1,0 +1,128 @@
+"""A Hydra sweeper for grids that are a union of Cartesian blocks (``experiment=paper``).
+
+The paper's grid (22-bus 5 local fractions x 2 methods, 118-bus 3 x 2, 39-bus 4 methods) is not
+one Cartesian product, so Hydra's basic sweeper cannot express it.  :class:`GridSweeper` is the
+basic sweeper with one addition: when the composed config has a non-empty ``grid`` (a list of
+points, each a mapping of config keys such as ``case``, ``method``, ``local_frac``), every point
+becomes one job whose overrides *are* the point's values (``case=118 method=lagrangian
+local_frac=0.75``), so that each job's ``.hydra/config.yaml`` and ``overrides.yaml`` hold what it
+ran, and ``acopfbench --cfg job <those overrides>`` shows it.  Command-line overrides of a grid key
+select points (``-m experiment=paper case=118`` runs the six 118-bus jobs; ``grid_point=10,11``
+selects by index); any other sweep (``seed=0,1``) is crossed with the selected points.  Without a
+grid it is the basic sweeper.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from pathlib import Path
+from typing import Any, List, Optional
+
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.plugins.sweeper import Sweeper
+from omegaconf import OmegaConf
+
+from acopfbench.core.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+GRID_INDEX_KEY = "grid_point"
+
+
+def point_overrides(point: dict) -> list[str]:
+    """The command-line overrides of one grid point, e.g. ``['case=118', 'method=lagrangian',
+    'local_frac=0.75']`` (a group such as ``method`` by its option name; nested mappings as dotted
+    keys)."""
+    out = []
+    for k, v in point.items():
+        if isinstance(v, dict):
+            out += [f"{k}.{kk}={_value(vv)}" for kk, vv in v.items()]
+        else:
+            out.append(f"{k}={_value(v)}")
+    return out
+
+
+def _value(v) -> str:
+    return "null" if v is None else str(v)  # case=118: the schema keeps case a string
+
+
+def _same(a, b) -> bool:
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return str(a) == str(b)
+
+
+def select_points(grid: list[dict], filters: dict[str, list[str]]) -> list[tuple[int, dict]]:
+    """The points (index, point) whose values match every filter (key -> accepted values);
+    ``grid_point`` filters by index."""
+    chosen = []
+    for i, p in enumerate(grid):
+        ok = True
+        for key, values in filters.items():
+            have = i if key == GRID_INDEX_KEY else p.get(key)
+            if not any(_same(have, v) for v in values):
+                ok = False
+                break
+        if ok:
+            chosen.append((i, p))
+    return chosen
+
+
+class GridSweeper(BasicSweeper):
+    """Hydra's basic sweeper, plus the grid of ``grid`` (see the module's docstring)."""
+
+    def __init__(self, max_batch_size: Optional[int] = None, params: Optional[dict] = None) -> None:
+        # BasicSweeper.__init__ calls super(BasicSweeper, self), which fails when Hydra's plugin
+        # scan has re-imported that module (a second BasicSweeper class): set its fields here
+        Sweeper.__init__(self)
+        self.overrides = None
+        self.batch_index = 0
+        self.max_batch_size = max_batch_size
+        self.params = params or {}
+        self.hydra_context = None
+        self.config = None
+        self.launcher = None
+
+    def sweep(self, arguments: List[str]) -> Any:
+        grid = OmegaConf.to_container(self.config.get("grid") or [], resolve=True)
+        if not grid:
+            return super().sweep(arguments)
+        keys = {k for p in grid for k in p} | {GRID_INDEX_KEY}
+        parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
+        filters: dict[str, list[str]] = {}
+        rest: list[str] = []
+        for arg, ov in zip(arguments, parser.parse_overrides(arguments)):
+            key = ov.get_key_element()
+            if key in keys:
+                filters[key] = (list(ov.sweep_string_iterator()) if ov.is_sweep_override()
+                                else [ov.get_value_element_as_str()])
+            else:
+                rest.append(arg)
+        points = select_points(grid, filters)
+        if not points:
+            asked = " ".join(f"{k}={','.join(v)}" for k, v in filters.items())
+            raise ConfigError(f"no point of the grid matches {asked}; "
+                              f"the grid has {len(grid)} points over {', '.join(sorted(keys - {GRID_INDEX_KEY}))}")
+        # the other overrides (and hydra.sweeper.params) as the basic sweeper would cross them
+        others = self.split_arguments(parser.parse_overrides(self._parse_config() + rest), None)[0] or [[]]
+        jobs = [point_overrides(p) + list(o) for (_, p), o in itertools.product(points, others)]
+        log.info("grid sweep: %d points of %d x %d other combinations = %d jobs", len(points), len(grid),
+                 len(others), len(jobs))
+        chunks = [jobs] if not self.max_batch_size else list(self.split_overrides_to_chunks(jobs, self.max_batch_size))
+        self.overrides = chunks
+        sweep_dir = Path(self.config.hydra.sweep.dir)
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
+        returns, idx = [], 0
+        while not self.is_done():
+            batch = self.get_job_batch()
+            self.validate_batch_is_legal(batch)
+            results = self.launcher.launch(batch, initial_job_idx=idx)
+            for r in results:
+                _ = r.return_value  # raises when a job failed (as the basic sweeper does)
+            idx += len(batch)
+            returns.append(results)
+        return returns
