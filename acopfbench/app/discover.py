@@ -20,8 +20,8 @@ import json
 import sys
 
 #: The command's escalation threshold (its default, the one the counts in the README used).  The
-#: command escalates by default; a dataset's discovery (``data.discovery``) does not, so that its
-#: cache key and build time stay what they were: ``data.discovery.escalate_below=0.8`` opts in.
+#: command escalates by default; a dataset's discovery (``data.discovery``) escalates only when
+#: asked (``data.discovery.escalate_below=0.8``), since escalation is part of the dataset's key.
 ESCALATE_BELOW = 0.8
 
 

@@ -25,8 +25,8 @@ GRID_KEYS = ("case", "method", "local_frac")
 
 def _check_grid_run(cfg: DictConfig, task_overrides: list[str], multirun: bool) -> None:
     """An experiment with a ``grid`` (``experiment=paper``) is a sweep: without ``-m`` only one of
-    its jobs may run, named by its own values; ``grid_point`` no longer selects a job's settings
-    (they would be hidden from Hydra's saved config)."""
+    its jobs may run, named by its own values; ``grid_point`` is refused (a job's settings set by it
+    would be hidden from Hydra's saved config)."""
     from acopfbench.core.errors import ConfigError
     if cfg.get("grid_point") is not None:
         if 0 <= int(cfg.grid_point) < len(cfg.grid or []):

@@ -41,7 +41,7 @@ class ArchiveEntry:
     source: str
 
 
-_INDEX = f"LocalOpt index ({INDEX_URL}; issue 11's table)"
+_INDEX = f"LocalOpt index ({INDEX_URL})"
 _KNOWN = "../shared/cases/bukhsh/KNOWN_OPTIMA.md"
 
 #: The archive's counts (W. A. Bukhsh, A. Grothey, K. McKinnon, P. Trodden, "Local solutions of the
@@ -54,7 +54,7 @@ ARCHIVE: dict[str, ArchiveEntry] = {
     "WB5mod": ArchiveEntry(3, 117.32, _INDEX),
     "case9mod": ArchiveEntry(4, 50.80, _INDEX),
     "case22loop": ArchiveEntry(2, 30.63, f"{_KNOWN} (4538.80093 and 5929.14142)"),
-    "case30loopmod": ArchiveEntry(3, None, "issue 11's table (the index lists a case30loopmod1 with 3 optima, "
+    "case30loopmod": ArchiveEntry(3, None, "the archive's table of networks (the index lists a case30loopmod1 with 3 optima, "
                                            "132.90 %; not assumed to be this file)"),
     "case39": ArchiveEntry(1, None, f"{_KNOWN} (a single solution known)"),
     "case39mod1": ArchiveEntry(2, 115.48, _INDEX),

@@ -43,7 +43,7 @@ FIGURE = "fig_atlas_global_rate"
 #: A run "fails" on a network below these rates (listed in the report with its numbers).
 FAIL_GLOBAL_RATE, FAIL_CONVERGENCE_RATE = 0.9, 0.95
 #: baker2020 (whose final step is a power flow) fails where fewer than 95 % of its power flows
-#: converge or its predicted cost ratio is more than 1 % from 1 (issue 11's criterion).
+#: converge or its predicted cost ratio is more than 1 % from 1.
 FAIL_BAKER_COST = 0.01
 LOCAL_FRACS = (0.0, 1.0)
 

@@ -1,7 +1,7 @@
 # @package _global_
-# The local-optima atlas (issue 11): python -m acopfbench -m experiment=atlas, then
+# The local-optima atlas: python -m acopfbench -m experiment=atlas, then
 # python -m acopfbench.atlas [report.sweep=<the sweep's parent run>] (reports/ATLAS.md).
-# Every network of the Bukhsh et al. archive's table of issue 11 (files in $ACOPFBENCH_CASES/bukhsh,
+# Every network of the Bukhsh et al. archive's table (files in $ACOPFBENCH_CASES/bukhsh,
 # default ../shared/cases relative to the working directory, the repository root; case22loop and
 # case118mod by their bundled names, the same networks with the files' own modifications applied)
 # and the bundled case39, each through discovery, the labelled dataset and the methods: flat and
