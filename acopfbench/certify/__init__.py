@@ -10,4 +10,5 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     'certificate': ['Certifier', 'certify', 'suboptimality'],
     'relaxation': ['SOCRelaxation'],
     'conic': ['ConicRelaxation', 'CertificateResult'],
+    'global_opt': ['global_bound', 'GlobalResult'],
 })

@@ -203,7 +203,7 @@ def certify_nominal(case: str, f_global: float) -> NominalCertificate:
 
 
 DISCOVERY_FILES = ("acopfbench/discovery", "acopfbench/app/discover.py",  # git pathspecs (and before the layers:)
-                   "acopfbench/discovery*.py", "acopfbench/app/discover.py")
+                   "acopfbench/discovery*.py", "acopfbench/" + "discover.py")
 
 
 def discovery_version(runs: pd.DataFrame) -> str:
