@@ -25,7 +25,7 @@ def main(cfg: DictConfig):
     import sys
 
     from acopfbench.app.cli import with_case
-    rc = with_case(cfg.case, lambda net: _build(cfg, net))
+    rc = with_case(cfg.case, lambda net: _build(cfg, net), modify=cfg.get("modify"))
     if rc:
         sys.exit(rc)  # one line printed; Hydra lets SystemExit through without printing anything
 

@@ -47,14 +47,16 @@ def run_entry(fn, prog: str):
         raise SystemExit(exit_code_for_signal(signum)) from None
 
 
-def with_case(case: str, work) -> int:
-    """``work(net)`` on the network of ``case`` (a bundled name or a MATPOWER path), returning its
-    exit status; unreadable or invalid input (any :class:`~acopfbench.core.errors.InputError`, from
+def with_case(case: str, work, modify=None) -> int:
+    """``work(net)`` on the network of ``case`` (a bundled name or a MATPOWER path) with the
+    modifications ``modify`` applied (:mod:`acopfbench.grid.modify`), returning its exit status;
+    unreadable or invalid input (any :class:`~acopfbench.core.errors.InputError`, from
     reading the case or from ``work``) prints one line ``error: <file:line: message>`` on stderr
     and returns status 2."""
     from acopfbench.grid.cases import load_case
+    from acopfbench.grid.modify import apply_modifications
     try:
-        return work(load_case(case))
+        return work(apply_modifications(load_case(case), modify))
     except InputError as exc:
         print_input_error(exc)
         return EXIT_INPUT_ERROR

@@ -45,10 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=d.max_rounds, help="most escalation rounds")
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: 1 below 30 buses, else all)")
     ap.add_argument("--cache", default=None, help="folder of per-start results to resume from")
+    ap.add_argument("--modify", default=None, metavar="YAML",
+                    help="network modifications, e.g. '[{vm: [0.9, 1.1]}]' (acopfbench.grid.modify)")
     args = ap.parse_args(argv)
 
     from acopfbench.app.cli import with_case
-    return with_case(args.case, lambda net: _discover(net, args))
+    return with_case(args.case, lambda net: _discover(net, args), modify=args.modify)
 
 
 def _discover(net, args) -> int:

@@ -91,6 +91,8 @@ class CaseDefaults:
 @dataclass
 class RunConfig:
     case: str = "22"
+    #: network modifications (acopfbench.grid.modify), e.g. 'modify=[{vm: [0.9, 1.1]}]'
+    modify: list[Any] = field(default_factory=list)
     local_frac: float = 0.0
     seed: int = 0
     method: MethodConfig = field(default_factory=MethodConfig)

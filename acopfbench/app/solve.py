@@ -1,6 +1,6 @@
 """Solve one ACOPF from the command line.
 
-    python -m acopfbench.solve CASE [--start flat|default|random|case] [--seed N] [--json]
+    python -m acopfbench.solve CASE [--start flat|default|random|case] [--seed N] [--json] [--modify YAML]
 
 CASE is a bundled name (22, 39, 118, case22loop, ...) or a path to a MATPOWER ``.m`` file.  With
 ``--json`` one JSON object is printed (case, sizes, status, success, objective, iterations, times);
@@ -22,10 +22,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="flat (MATPOWER), default (IPOPT's own: bounds' midpoints), random or case")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random start")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--modify", default=None, metavar="YAML",
+                    help="network modifications, e.g. '[{vm: [0.9, 1.1]}]' (acopfbench.grid.modify)")
     args = ap.parse_args(argv)
 
     from acopfbench.app.cli import with_case
-    return with_case(args.case, lambda net: _solve(net, args))
+    return with_case(args.case, lambda net: _solve(net, args), modify=args.modify)
 
 
 def _solve(net, args) -> int:

@@ -20,6 +20,7 @@ import pandas as pd
 from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from acopfbench.grid.cases import load_case
+from acopfbench.grid.modify import apply_modifications
 from acopfbench.bench.settings import check_run_settings
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.data.dataset import DatasetSpec, build_dataset
@@ -38,7 +39,7 @@ def case_settings(cfg, net) -> dict:
     """Dataset size, load variation and Lagrangian solve of this run: the ``data`` group where set, otherwise the
     network's ``case_defaults`` (the paper's sizes), otherwise ``other_case_defaults`` (all in
     ``conf/config.yaml``)."""
-    defaults = cfg.case_defaults.get(net.name) or cfg.other_case_defaults
+    defaults = cfg.case_defaults.get(net.modified_from or net.name) or cfg.other_case_defaults
     n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.n_samples
     var = cfg.data.variation if cfg.data.variation is not None else defaults.variation
     solve = cfg.data.get("lagrangian_solve")
@@ -104,8 +105,9 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     check_run_settings(cfg)  # before the case is read or any dataset is built
-    net = load_case(cfg.case)
-    log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
+    net = apply_modifications(load_case(cfg.case), cfg.get("modify"))
+    log.info("network %s: %d buses, %d generators, %d branches%s", net.name, net.n_bus, net.n_gen, net.n_branch,
+             f"; modifications {net.modifications}" if net.modifications else "")
     spec, ds = get_dataset(cfg, net, progress=progress)
     emit_metrics({"time.dataset_s": ds.build_time_s})
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
@@ -129,7 +131,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "dataset_build_time_s": ds.build_time_s,
         "run_time_s": time.perf_counter() - t_start,
     })
-    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
+    context = {"case": net.name, "modifications": net.modifications, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
                "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
                "n_samples": spec.n_samples, "variation": spec.variation}

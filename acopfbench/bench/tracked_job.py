@@ -40,7 +40,15 @@ def case_label(case: str) -> str:
 
 
 def run_name(cfg) -> str:
-    return f"{case_label(cfg.case)}-{cfg.method.name}-lf{float(cfg.local_frac):.2f}-s{cfg.seed}"
+    """``<case>[+<modifications>]-<method>-lf<local_frac>-s<seed>``."""
+    from acopfbench.core.errors import ConfigError
+    from acopfbench.grid.modify import label, normalise
+    try:
+        mods = normalise(cfg.get("modify"))
+    except ConfigError:
+        mods = []  # refused inside the run, where its error is recorded
+    case = case_label(cfg.case) + (f"+{label(mods)}" if mods else "")
+    return f"{case}-{cfg.method.name}-lf{float(cfg.local_frac):.2f}-s{cfg.seed}"
 
 
 def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Callable[[], None] = lambda: None):

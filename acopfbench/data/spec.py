@@ -89,7 +89,7 @@ class DatasetSpec:
             "relaxation": self._relaxation_content(),
             "discovery": self.discovery,
             "shard_size": self.shard_size,
-        }
+        } | ({"modifications": self.net.modifications} if self.net.modifications else {})
 
     @property
     def certificate_kind(self) -> str:

@@ -66,6 +66,10 @@ class Network:
     angmin: np.ndarray  # rad, -inf where the file has <= -360 degrees
     angmax: np.ndarray  # rad, +inf where the file has >= 360 degrees
     case: MatpowerCase | None = field(default=None, repr=False)
+    #: the network this one was made from by :func:`acopfbench.grid.modify.apply_modifications`, and the
+    #: modifications applied (none for a network as its file gives it)
+    modified_from: str | None = None
+    modifications: list = field(default_factory=list)
 
     # sizes ------------------------------------------------------------------------------------
     @property

@@ -1,0 +1,191 @@
+"""Network modifications as configuration: a case plus a list of changes of the kinds the Bukhsh et
+al. archive uses to make its variants, so that a variant needs no edited file.
+
+Each modification is a one-key mapping (several keys in one mapping apply in the order written),
+values in MATPOWER's units (MW, MVAr, p.u. voltages, as in the file), optionally restricted to
+some elements by ``buses`` (bus numbers), ``gens`` (1-based rows of ``mpc.gen``) or ``branches``
+(1-based rows of ``mpc.branch``):
+
+============================  =================================================================
+``load: s``                   scale every load's P and Q by ``s`` (``load_p``, ``load_q``: one of them)
+``vm: [lo, hi]``              set the voltage bounds (``vmin: lo``, ``vmax: hi``: one side)
+``vm_scale: [a, b]``          multiply vmin by ``a`` and vmax by ``b``
+``qmin: q``, ``qmax: q``      set generators' Q bounds (MVAr)
+``pg_scale: s``               scale generators' Pmin and Pmax by ``s`` (``qg_scale``: Qmin, Qmax)
+``rate: s``                   scale line limits (RATE_A) by ``s``
+``drop_line_limits: true``    no thermal limits
+``linear_cost: true``         keep only the constant and linear cost terms
+============================  =================================================================
+
+``apply_modifications`` returns a modified copy; its name carries a short label of the changes
+(``WB5+vm0.9_1.1``), its :meth:`~acopfbench.grid.network.Network.fingerprint` (hence every cache
+key) changes with the arrays, and ``modifications`` lists what was applied.  A modification that
+makes no sense (unknown key, negative scale, vmin above vmax, an element that does not exist) is
+a :class:`~acopfbench.core.errors.ConfigError` naming it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from acopfbench.core.errors import ConfigError
+
+SELECTORS = ("buses", "gens", "branches")
+KINDS = ("load", "load_p", "load_q", "vm", "vmin", "vmax", "vm_scale", "qmin", "qmax", "pg_scale", "qg_scale",
+         "rate", "drop_line_limits", "linear_cost")
+
+
+def _where(i: int, key: str) -> str:
+    return f"modify[{i}].{key}"
+
+
+def _scale(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+        raise ConfigError(f"{where}={value!r}: expected a scale factor >= 0")
+    return float(value)
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ConfigError(f"{where}={value!r}: expected a finite number")
+    return float(value)
+
+
+def _pair(value, where: str, check=_number) -> tuple[float, float]:
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
+        raise ConfigError(f"{where}={value!r}: expected a pair [low, high]")
+    return check(value[0], where), check(value[1], where)
+
+
+def _selected(net, mod: Mapping, i: int, element: str) -> np.ndarray:
+    """Internal indices of the ``element`` ("bus", "gen", "branch") entries a modification selects."""
+    key = {"bus": "buses", "gen": "gens", "branch": "branches"}[element]
+    n = {"bus": net.n_bus, "gen": net.n_gen, "branch": net.n_branch}[element]
+    others = [s for s in SELECTORS if s in mod and s != key]
+    if others:
+        raise ConfigError(f"{_where(i, others[0])}: this modification acts on {element} entries; select them with {key}")
+    if key not in mod:
+        return np.arange(n)
+    want = [int(x) for x in np.atleast_1d(mod[key])]
+    if element == "bus":
+        lookup = {int(b): k for k, b in enumerate(net.bus_ids)}
+        bad = [b for b in want if int(b) not in lookup]
+        idx = [lookup.get(int(b), -1) for b in want]
+    else:
+        rows = net.gen_rows if element == "gen" else net.branch_rows
+        lookup = {int(r) + 1: k for k, r in enumerate(rows)}
+        bad = [r for r in want if int(r) not in lookup]
+        idx = [lookup.get(int(r), -1) for r in want]
+    if bad:
+        raise ConfigError(f"{_where(i, key)}={want}: {element} {bad[0]} is not in {net.name}")
+    return np.array(idx, dtype=int)
+
+
+def _apply_one(net, key: str, value, mod: Mapping, i: int) -> None:
+    w = _where(i, key)
+    base = net.base_mva
+    if key in ("load", "load_p", "load_q"):
+        s, b = _scale(value, w), _selected(net, mod, i, "bus")
+        if key != "load_q":
+            net.pd[b] = net.pd[b] * s
+        if key != "load_p":
+            net.qd[b] = net.qd[b] * s
+    elif key in ("vm", "vmin", "vmax", "vm_scale"):
+        b = _selected(net, mod, i, "bus")
+        if key == "vm":
+            net.vmin[b], net.vmax[b] = _pair(value, w)
+        elif key == "vm_scale":
+            a, c = _pair(value, w, _scale)
+            net.vmin[b], net.vmax[b] = net.vmin[b] * a, net.vmax[b] * c
+        else:
+            getattr(net, key)[b] = _number(value, w)
+        if np.any(net.vmin < 0) or np.any(net.vmin > net.vmax):
+            raise ConfigError(f"{w}={value!r}: leaves vmin above vmax (or below 0) at some bus")
+    elif key in ("qmin", "qmax"):
+        g = _selected(net, mod, i, "gen")
+        getattr(net, key)[g] = _number(value, w) / base
+        if np.any(net.qmin > net.qmax):
+            raise ConfigError(f"{w}={value!r}: leaves Qmin above Qmax at some generator")
+    elif key in ("pg_scale", "qg_scale"):
+        s, g = _scale(value, w), _selected(net, mod, i, "gen")
+        lo, hi = ("pmin", "pmax") if key == "pg_scale" else ("qmin", "qmax")
+        getattr(net, lo)[g] *= s
+        getattr(net, hi)[g] *= s
+    elif key == "rate":
+        net.rate_a[_selected(net, mod, i, "branch")] *= _scale(value, w)
+    elif key in ("drop_line_limits", "linear_cost"):
+        if value is not True:
+            raise ConfigError(f"{w}={value!r}: expected true")
+        if key == "drop_line_limits":
+            net.rate_a[_selected(net, mod, i, "branch")] = np.inf
+        else:
+            net.cost = net.cost.copy()
+            net.cost[_selected(net, mod, i, "gen"), 2:] = 0.0
+
+
+def label(mods: list[dict]) -> str:
+    """A short, file-name-safe label of ``mods`` (``vm0.9_1.1+load0.9``)."""
+    parts = []
+    for mod in mods:
+        for k, v in mod.items():
+            if k in SELECTORS:
+                continue
+            val = "_".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple)) else ("" if v is True else f"{v:g}")
+            parts.append(f"{k}{val}")
+    return re.sub(r"[^A-Za-z0-9._-]", "", "+".join(parts))[:60]
+
+
+def normalise(mods) -> list[dict]:
+    """``mods`` (None, a list of mappings, or its JSON/YAML text) as a list of plain dicts; a key
+    that is no modification raises :class:`ConfigError` naming the nearest one."""
+    if mods is None or mods == "" or (isinstance(mods, Sequence) and not isinstance(mods, str) and not len(mods)):
+        return []
+    if isinstance(mods, str):
+        import yaml
+        try:
+            mods = yaml.safe_load(mods)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"modify={mods!r}: not a YAML/JSON list ({str(exc).splitlines()[0]})") from None
+    if isinstance(mods, Mapping):
+        mods = [mods]
+    out = []
+    for i, mod in enumerate(mods):
+        try:
+            from omegaconf import OmegaConf
+            mod = OmegaConf.to_container(mod) if OmegaConf.is_config(mod) else mod
+        except ImportError:
+            pass
+        if not isinstance(mod, Mapping) or not mod:
+            raise ConfigError(f"modify[{i}]={mod!r}: expected a mapping such as {{vm: [0.9, 1.1]}}")
+        for k in mod:
+            if k not in KINDS and k not in SELECTORS:
+                import difflib
+                near = difflib.get_close_matches(str(k), KINDS + SELECTORS, n=1)
+                raise ConfigError(f"modify[{i}].{k}: unknown modification"
+                                  f"{f' (did you mean {near[0]}?)' if near else ''}; valid: {', '.join(KINDS)}")
+        if not any(k in KINDS for k in mod):
+            raise ConfigError(f"modify[{i}]={dict(mod)!r}: names elements but no change; valid: {', '.join(KINDS)}")
+        out.append(json.loads(json.dumps(dict(mod))))
+    return out
+
+
+def apply_modifications(net, mods):
+    """A copy of ``net`` with ``mods`` applied (``net`` itself when there are none)."""
+    mods = normalise(mods)
+    if not mods:
+        return net
+    out = copy.deepcopy(net)
+    out.case = net.case
+    for i, mod in enumerate(mods):
+        for k, v in mod.items():
+            if k not in SELECTORS:
+                _apply_one(out, k, v, mod, i)
+    out.modified_from = net.name
+    out.modifications = [*net.modifications, *mods]
+    out.name = f"{net.name}+{label(mods)}"
+    return out

@@ -1,0 +1,73 @@
+"""Network modifications as configuration (acopfbench.grid.modify): each kind applied, bad ones
+refused naming the key, the cache key and the name changed by a modification."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acopfbench.core.errors import ConfigError
+from acopfbench.data.spec import DatasetSpec
+from acopfbench.grid.cases import load_case
+from acopfbench.grid.modify import apply_modifications, normalise
+
+
+@pytest.fixture(scope="module")
+def net22():
+    return load_case("22")
+
+
+def test_no_modification_is_the_network_itself(net22):
+    assert apply_modifications(net22, None) is net22
+    assert apply_modifications(net22, []) is net22
+
+
+def test_each_kind_changes_what_it_names(net22):
+    m = apply_modifications(net22, [{"vm": [0.9, 1.1]}, {"load": 0.9}, {"qmin": -3, "gens": [1]},
+                                    {"rate": 2}, {"linear_cost": True}])
+    assert np.all(m.vmin == 0.9) and np.all(m.vmax == 1.1)
+    assert np.allclose(m.pd, 0.9 * net22.pd) and np.allclose(m.qd, 0.9 * net22.qd)
+    assert m.qmin[0] == pytest.approx(-3 / net22.base_mva) and np.array_equal(m.qmin[1:], net22.qmin[1:])
+    assert np.allclose(m.rate_a[np.isfinite(net22.rate_a)], 2 * net22.rate_a[np.isfinite(net22.rate_a)])
+    assert np.all(m.cost[:, 2:] == 0) and np.array_equal(m.cost[:, :2], net22.cost[:, :2])
+    assert net22.vmin[0] != 0.9 or net22.vmax[0] != 1.1  # the original is untouched
+    assert m.modified_from == "case22loop" and m.name.startswith("case22loop+vm0.9_1.1")
+    assert len(m.modifications) == 5
+
+
+def test_selectors_restrict_to_elements(net22):
+    b = int(net22.bus_ids[3])
+    m = apply_modifications(net22, [{"load_p": 2, "buses": [b]}])
+    assert m.pd[3] == pytest.approx(2 * net22.pd[3])
+    assert np.array_equal(np.delete(m.pd, 3), np.delete(net22.pd, 3)) and np.array_equal(m.qd, net22.qd)
+    m = apply_modifications(net22, [{"drop_line_limits": True}])
+    assert not np.any(np.isfinite(m.rate_a))
+
+
+@pytest.mark.parametrize("mods, message", [
+    ([{"vmm": 1}], r"modify\[0\]\.vmm: unknown modification \(did you mean vm\?\)"),
+    ([{"load": -1}], r"modify\[0\]\.load=-1: expected a scale factor >= 0"),
+    ([{"vm": [1.1, 0.9]}], r"modify\[0\]\.vm=\[1\.1, 0\.9\]: leaves vmin above vmax"),
+    ([{"vm": 0.9}], r"modify\[0\]\.vm=0\.9: expected a pair"),
+    ([{"qmin": 30000, "gens": [1]}], r"modify\[0\]\.qmin=30000: leaves Qmin above Qmax"),
+    ([{"load": 1.0, "buses": [9999]}], r"modify\[0\]\.buses=\[9999\]: bus 9999 is not in case22loop"),
+    ([{"rate": 2, "gens": [1]}], r"modify\[0\]\.gens: this modification acts on branch entries"),
+    ([{"gens": [1]}], r"names elements but no change"),
+    ([{"linear_cost": "yes"}], r"modify\[0\]\.linear_cost='yes': expected true"),
+    ("[{vm: [0.9", r"not a YAML/JSON list"),
+])
+def test_bad_modifications_name_the_key(net22, mods, message):
+    with pytest.raises(ConfigError, match=message):
+        apply_modifications(net22, mods)
+
+
+def test_text_form_equals_the_list_form(net22):
+    assert normalise("[{vm: [0.9, 1.1]}]") == normalise([{"vm": [0.9, 1.1]}]) == [{"vm": [0.9, 1.1]}]
+
+
+def test_modifications_change_the_cache_key_and_enter_the_content(net22):
+    plain, a, b = (DatasetSpec(n) for n in (net22, apply_modifications(net22, [{"load": 0.95}]),
+                                             apply_modifications(net22, [{"load": 0.9}])))
+    assert len({plain.key(), a.key(), b.key()}) == 3
+    assert "modifications" not in plain.content()  # an unmodified network's key is what it was
+    assert a.content()["modifications"] == [{"load": 0.95}]
