@@ -707,7 +707,7 @@ def test_run_metrics_unchanged_by_corrupted_cache(tmp_path, caplog):
     cfg = _compose(tmp_path, "method=flat", "case=22", "data.n_samples=40", "data.shard_size=20")
     clean = run(cfg, tmp_path / "clean", progress=False)
     assert clean["cost_ratio_mean"] == pytest.approx(1.0, abs=1e-6) and clean["global_rate"] == 1.0
-    (root,) = (tmp_path / "datasets").iterdir()
+    (root,) = [p for p in (tmp_path / "datasets").iterdir() if p.name != dataset.DISCOVERY_CACHE]
     pristine = tmp_path / "pristine"
     shutil.copytree(root, pristine)
     for k in (0, 1):
@@ -985,3 +985,19 @@ def test_need_local_with_two_optima(built, monkeypatch):
     ds = build_dataset(built.spec, cache_dir=built.cache, n_jobs=1, progress=False, need_local=True)
     assert ds.n_branches == 2
 
+
+
+def test_discovery_starts_are_shared_by_the_datasets_of_a_network(tmp_path):
+    """Two datasets of one network that differ in their sampler share discovery's per-start
+    results (the cache folder beside them): the second reads every start and finds the same optima."""
+    net = load_case("22")
+    a = build_dataset(DatasetSpec(net, n_samples=4, shard_size=4, certificate=False), cache_dir=tmp_path, n_jobs=1)
+    starts = sorted((tmp_path / dataset.DISCOVERY_CACHE).glob("*.npz"))
+    assert starts
+    b = build_dataset(DatasetSpec(net, n_samples=4, shard_size=4, certificate=False, variation=0.02),
+                      cache_dir=tmp_path, n_jobs=1)
+    assert a.path != b.path
+    assert sorted((tmp_path / dataset.DISCOVERY_CACHE).glob("*.npz")) == starts  # nothing new: all read
+    ia, ib = (json.loads((Path(d.path) / "branches.json").read_text()) for d in (a, b))
+    assert [o["objective"] for o in ia["optima"]] == [o["objective"] for o in ib["optima"]]
+    assert ib["cached"] == ib["starts"] > 0

@@ -150,13 +150,21 @@ class LabelledDataset:
             f" (dataset {self.path or '?'})")
 
 
+#: The folder (beside the datasets, in the cache directory) of discovery's per-start results.
+DISCOVERY_CACHE = "discovery"
+
+
 def default_cache_dir() -> Path:
     return Path(os.environ.get("ACOPFBENCH_CACHE", Path.cwd() / "runs" / "datasets"))
 
 
-def nominal_branches(spec: DatasetSpec, progress: bool = False) -> tuple[list[Branch], dict]:
+def nominal_branches(spec: DatasetSpec, progress: bool = False, cache: Path | None = None) -> tuple[list[Branch], dict]:
+    """The distinct optima at nominal load (discovery with the spec's settings) as branches.
+    ``cache``: a folder of per-start results shared by every dataset (each start is keyed by the
+    network, the IPOPT options, the start and the load, so datasets of one network that differ
+    elsewhere reuse the same starts: :mod:`acopfbench.discovery.runner`)."""
     settings = DiscoverySettings.from_dict(spec.discovery)
-    res = discover(spec.net, **settings.kwargs(), nlp=spec_acopf(spec), progress=progress)
+    res = discover(spec.net, **settings.kwargs(), nlp=spec_acopf(spec), progress=progress, cache=cache)
     branches = [Branch(index=i, objective=o.objective, found_by=o.found_by, x=o.result.x, lam_x=o.result.lam_x,
                        lam_g=o.result.lam_g) for i, o in enumerate(res.optima)]
     info = res.to_dict()
@@ -287,7 +295,7 @@ def _branches(spec: DatasetSpec, store: DatasetStore, branches_ok: bool, progres
     if branches_ok:
         branches, info = _read_branches(store)
     else:
-        branches, info = nominal_branches(spec, progress=progress)
+        branches, info = nominal_branches(spec, progress=progress, cache=store.root.parent / DISCOVERY_CACHE)
         if not branches:
             raise DatasetError(f"{spec.net.name}: discovery found no ACOPF solution at nominal load in "
                                f"{info.get('starts')} starts; cannot label a dataset")
