@@ -21,13 +21,28 @@ register()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
-def main(cfg: DictConfig):
+def _main(cfg: DictConfig):
     import sys
 
-    from acopfbench.app.cli import with_case
+    from acopfbench.app.cli import EXIT_INPUT_ERROR, job_started, print_input_error, with_case
+    from acopfbench.app.settings import check_run_config
+    from acopfbench.core.errors import InputError
+    job_started()
+    try:
+        check_run_config(cfg)  # every setting, before the case is read or any dataset built
+    except InputError as exc:
+        print_input_error(exc)
+        sys.exit(EXIT_INPUT_ERROR)
     rc = with_case(cfg.case, lambda net: _build(cfg, net))
     if rc:
         sys.exit(rc)  # one line printed; Hydra lets SystemExit through without printing anything
+
+
+def main() -> None:
+    """The ``acopfbench-build-data`` console script (Hydra's refusal of an override: one line, exit 2)."""
+    from acopfbench.app.cli import run_entry
+    from acopfbench.app.schema import RunConfig
+    run_entry(_main, "acopfbench-build-data", RunConfig)
 
 
 def _build(cfg, net) -> int:
@@ -35,9 +50,11 @@ def _build(cfg, net) -> int:
     import json
 
     from acopfbench.bench.experiment import get_dataset
+    from acopfbench.core.jsonout import to_json
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
-    out = {"case": net.name, "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s, **ds.summary()}
-    print(json.dumps(out, indent=2, default=str))
+    out = {"case": net.name, "status": "built", "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s,
+           "warnings": list(net.warnings), **ds.summary()}
+    print(to_json(out, indent=2))
     return 0
 
 if __name__ == "__main__":

@@ -10,6 +10,9 @@ Hydra entry points work from any working directory either way.
 
 from __future__ import annotations
 
+import argparse
+import logging
+import os
 import sys
 
 from acopfbench.core.errors import InputError
@@ -26,18 +29,34 @@ def exit_code_for_signal(signum: int) -> int:
     return 128 + int(signum)
 
 
-def run_entry(fn, prog: str):
+#: Whether the Hydra task function of this process has started its job (an error before that is
+#: Hydra's composition of the user's overrides: a user-input error).
+_JOB = {"started": False}
+
+
+def job_started() -> None:
+    """Called first by a Hydra task function: errors from here on are the job's own."""
+    _JOB["started"] = True
+
+
+def run_entry(fn, prog: str, schema=None):
     """Call the entry point ``fn()``; an :class:`~acopfbench.core.errors.InputError` that escapes it
-    ends the process with status 2 and one line ``<prog>: error: <message>`` on stderr, a signal
-    turned into :class:`~acopfbench.core.progress.Interrupted` (or Ctrl-C) with 128 + signal number
-    after any sweep parent run still open in this process is ended as KILLED."""
+    ends the process with status 2 and one line ``<prog>: error: <message>`` on stderr, and so does
+    Hydra's refusal of an override (an unknown key, a wrong type, no such group option: its
+    exception is let through by ``HYDRA_FULL_ERROR`` while this runs, unless the user set that
+    variable; ``schema`` is the structured config the nearest known key is looked for in); a
+    signal turned into :class:`~acopfbench.core.progress.Interrupted` (or Ctrl-C) ends it with
+    128 + signal number, after any sweep parent run still open in this process is ended as KILLED."""
     from acopfbench.core.progress import Interrupted
     from acopfbench.tracking.sweep_parent import close_open_sweep
+    user_full_error = os.environ.get("HYDRA_FULL_ERROR")
+    if user_full_error is None:
+        os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         return fn()
     except InputError as exc:
         close_open_sweep("FAILED")
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         raise SystemExit(EXIT_INPUT_ERROR) from None
     except KeyboardInterrupt as exc:
         import signal
@@ -45,6 +64,87 @@ def run_entry(fn, prog: str):
         close_open_sweep("KILLED")
         print(f"{prog}: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
         raise SystemExit(exit_code_for_signal(signum)) from None
+    except Exception as exc:
+        if user_full_error is not None or _JOB["started"] or not _is_override_error(exc):
+            raise
+        close_open_sweep("FAILED")
+        print(f"{prog}: error: {override_error_line(exc, schema)}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT_ERROR) from None
+    finally:
+        if user_full_error is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+
+
+def _is_override_error(exc: BaseException) -> bool:
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+    return isinstance(exc, (HydraException, OmegaConfBaseException))
+
+
+def override_error_line(exc: BaseException, schema=None) -> str:
+    """Hydra's refusal of an override as one line; for a key the config does not have, the nearest
+    known key of ``schema`` and where free-form values go (never Hydra's ``+key`` suggestion, which
+    would add the typo)."""
+    from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+    cause = exc.__cause__
+    key = getattr(cause, "full_key", None)
+    if isinstance(cause, ConfigKeyError) and key and "not in struct" in str(cause):
+        near = ""
+        if schema is not None:
+            from acopfbench.app.settings import schema_keys
+            from acopfbench.core.checks import nearest
+            hit = nearest(key, schema_keys(schema))
+            near = f"; did you mean {hit}?" if hit else ""
+        return (f"{key}: no such setting{near} (a free-form value goes under extra: "
+                f"++extra.{key.rsplit('.', 1)[-1]}=...)")
+    parts = [str(exc)] + ([str(cause)] if isinstance(cause, OmegaConfBaseException) else [])
+    return " ".join(line.strip() for p in parts for line in p.splitlines()
+                    if line.strip() and not line.strip().startswith(("full_key:", "object_type=", "To append")))
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` as exactly one line."""
+    return " ".join(str(exc).split("\n")).strip()
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line ``<prog>: error: <message>`` and exit
+    status 2 (argparse's own adds the usage lines)."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT_ERROR)
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= 0") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= 0")
+    return v
+
+
+def warnings_to_stderr() -> None:
+    """Show the package's warnings (a corrected network, ...) on stderr as ``warning: <message>``
+    where no logging is configured (the argparse tools; a Hydra app has its own handlers)."""
+    pkg = logging.getLogger("acopfbench")
+    if logging.getLogger().handlers or any(isinstance(h, _PrefixHandler) for h in pkg.handlers):
+        return
+    pkg.addHandler(_PrefixHandler(sys.stderr))
+
+
+class _PrefixHandler(logging.StreamHandler):
+    """``warning: <message>`` (the level in lower case before the message), WARNING and above."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self.setLevel(logging.WARNING)
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"{record.levelname.lower()}: {record.getMessage()}"
 
 
 def with_case(case: str, work) -> int:
@@ -53,6 +153,7 @@ def with_case(case: str, work) -> int:
     reading the case or from ``work``) prints one line ``error: <file:line: message>`` on stderr
     and returns status 2."""
     from acopfbench.grid.cases import load_case
+    warnings_to_stderr()
     try:
         return work(load_case(case))
     except InputError as exc:
@@ -63,4 +164,4 @@ def with_case(case: str, work) -> int:
 def print_input_error(exc: BaseException) -> None:
     """Print ``error: <message>`` to stderr as exactly one line (the command-line tools' report of
     an :class:`~acopfbench.core.errors.InputError`, before they exit with status 2)."""
-    print("error: " + " ".join(str(exc).split("\n")).strip(), file=sys.stderr)
+    print("error: " + one_line(exc), file=sys.stderr)

@@ -15,9 +15,9 @@ one line ``error: ...`` on stderr; no optimum found exits with status 1.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
+
+from acopfbench.app.cli import OneLineParser, non_negative_int
 
 #: The command's escalation threshold (its default, the one the counts in the README used).  The
 #: command escalates by default; a dataset's discovery (``data.discovery``) does not, so that its
@@ -28,13 +28,13 @@ ESCALATE_BELOW = 0.8
 def main(argv: list[str] | None = None) -> int:
     from acopfbench.app.schema import DiscoveryConfig
     d = DiscoveryConfig()  # the same defaults as the runs' data.discovery
-    ap = argparse.ArgumentParser(prog="python -m acopfbench.discover", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="acopfbench-discover", description=__doc__.splitlines()[0])
     ap.add_argument("case", help="bundled name (22, 39, 118, ...) or path to a MATPOWER .m file")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--gaussian", type=int, default=d.n_gaussian, help="number of Gaussian angle restarts")
-    ap.add_argument("--uniform", type=int, default=d.n_uniform, help="number of uniform angle restarts")
-    ap.add_argument("--pairs", type=int, default=d.n_pairs, help="number of two-cycle winding starts")
+    ap.add_argument("--seed", type=non_negative_int, default=d.seed)
+    ap.add_argument("--gaussian", type=non_negative_int, default=d.n_gaussian, help="number of Gaussian angle restarts")
+    ap.add_argument("--uniform", type=non_negative_int, default=d.n_uniform, help="number of uniform angle restarts")
+    ap.add_argument("--pairs", type=non_negative_int, default=d.n_pairs, help="number of two-cycle winding starts")
     ap.add_argument("--double-winding", action="store_true", help="also wind +-4 pi round each cycle")
     esc = ap.add_mutually_exclusive_group()
     esc.add_argument("--escalate", nargs="?", type=float, const=ESCALATE_BELOW, default=ESCALATE_BELOW, metavar="RATE",
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
                           "or an optimum has a single hit (the default; 0: only on a single hit)")
     esc.add_argument("--no-escalate", dest="escalate", action="store_const", const=-1.0,
                      help="the base search only (what a dataset's discovery runs by default)")
-    ap.add_argument("--rounds", type=int, default=d.max_rounds, help="most escalation rounds")
+    ap.add_argument("--rounds", type=non_negative_int, default=d.max_rounds, help="most escalation rounds")
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: 1 below 30 buses, else all)")
     ap.add_argument("--cache", default=None, help="folder of per-start results to resume from")
     args = ap.parse_args(argv)
@@ -60,7 +60,9 @@ def _discover(net, args) -> int:
                    max_rounds=args.rounds, n_jobs=args.jobs, cache=args.cache,
                    progress=not args.json and sys.stderr.isatty())
     if args.json:
-        print(json.dumps(res.to_dict()))
+        from acopfbench.core.jsonout import to_json
+        print(to_json({"status": "found" if res.optima else "no_optimum", **res.to_dict(),
+                       "warnings": list(net.warnings)}))
     else:
         print(f"{net.name}: {len(res.optima)} distinct optima from {res.starts} starts "
               f"({res.converged} converged, {res.rounds} escalation rounds, {res.cached} from the cache) "

@@ -13,8 +13,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, run_entry
-from acopfbench.app.schema import register
+from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, job_started, run_entry
+from acopfbench.app.schema import RunConfig, register
 from acopfbench.core.errors import InputError
 
 register()
@@ -57,15 +57,22 @@ def main(cfg: DictConfig):
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
+    from acopfbench.app.settings import check_known_keys
     from acopfbench.bench.experiment import run_job
     from acopfbench.bench.tracked_job import tracked_run
 
+    job_started()
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
+
+    def check() -> None:  # the values themselves: run_job's first step, before the case is read
+        check_known_keys(cfg, RunConfig)
+        _check_grid_run(cfg, list(hc.overrides.task), multirun)
+
     try:
         metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
-                              check=lambda: _check_grid_run(cfg, list(hc.overrides.task), multirun))
+                              check=check)
     except InputError:
         raise SystemExit(EXIT_INPUT_ERROR) from None  # tracked_run printed the one line
 
@@ -73,8 +80,20 @@ def main(cfg: DictConfig):
 
 
 def cli() -> None:
-    """The ``acopfbench`` console script."""
-    run_entry(main, "acopfbench")
+    """The ``acopfbench`` console script; a multirun with a job that did not finish exits with
+    status 1 after its summary (:data:`EXIT_SWEEP_FAILED`)."""
+    import sys
+
+    from acopfbench.tracking.sweep_parent import last_sweep
+    run_entry(main, "acopfbench", RunConfig)
+    outcome = last_sweep()
+    if outcome is not None and outcome.unfinished:
+        print(f"acopfbench: {outcome.describe()}", file=sys.stderr)
+        raise SystemExit(EXIT_SWEEP_FAILED)
+
+
+#: The exit status of a multirun in which some job failed or was killed.
+EXIT_SWEEP_FAILED = 1
 
 
 if __name__ == "__main__":

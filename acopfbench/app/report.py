@@ -21,7 +21,14 @@ def main() -> None:
 
     @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="report")
     def _main(cfg: DictConfig):
+        from acopfbench.app.cli import job_started
+        from acopfbench.app.schema import ReportConfig
+        from acopfbench.app.settings import check_known_keys
+        from acopfbench.reporting.intervals import check_report_settings
+        job_started()
+        check_known_keys(cfg, ReportConfig)
         r = cfg.report
+        check_report_settings(n_boot=r.n_boot, level=r.level, boot_seed=r.boot_seed)
         res = generate(cfg.tracking.uri, r.experiment, r.out_dir, r.sweep, n_boot=int(r.n_boot),
                        level=float(r.level), boot_seed=int(r.boot_seed))
         seeds = ", ".join(f"{n} with {k} seed{'s' * (k > 1)}" for k, n in sorted(res["seeds_per_point"].items()))
@@ -29,7 +36,8 @@ def main() -> None:
               f"{res['report']} ({len(res['figures'])} figures)")
 
     from acopfbench.app.cli import run_entry
-    run_entry(_main, "acopfbench-report")
+    from acopfbench.app.schema import ReportConfig
+    run_entry(_main, "acopfbench-report", ReportConfig)
 
 
 if __name__ == "__main__":

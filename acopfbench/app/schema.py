@@ -1,4 +1,5 @@
-"""Structured-config schemas (Hydra 1.3): a wrong key or type fails at start-up, before any solve.
+"""Structured-config schemas (Hydra 1.3): a wrong key or type fails at start-up, before any solve
+(and a key added with ``+``/``++`` that no schema here knows, in :mod:`acopfbench.app.settings`).
 
 The primary config ``conf/config.yaml`` starts from :class:`RunConfig` (registered as
 ``base_config``); its groups mirror the modules: ``method/``, ``model/``, ``data/``, ``solver/``,
@@ -104,6 +105,9 @@ class RunConfig:
     progress: Optional[bool] = None  # None: a bar when stderr is a terminal
     grid: list[dict[str, Any]] = field(default_factory=list)  # experiment=paper: the jobs of the grid
     grid_point: Optional[int] = None  # experiment=paper: which job of ``grid`` this run is
+    # free-form values kept with the run (its config.yaml and MLflow params), never read by the code:
+    # ``++extra.note=baseline``; any other key no schema here knows is refused (acopfbench/app/settings.py)
+    extra: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

@@ -3,7 +3,8 @@
     python -m acopfbench.solve CASE [--start flat|default|random|case] [--seed N] [--json]
 
 CASE is a bundled name (22, 39, 118, case22loop, ...) or a path to a MATPOWER ``.m`` file.  With
-``--json`` one JSON object is printed (case, sizes, status, success, objective, iterations, times);
+``--json`` one JSON object is printed (case, source file, sizes, status, success, objective,
+iterations, times, the reader's warnings; ``null`` for a number that is NaN or infinite);
 otherwise a short human-readable summary.  Unreadable or invalid input (any
 :class:`acopfbench.core.errors.InputError`) exits with status 2 and one line ``error: ...`` on stderr;
 a failed solve exits with status 1 after printing its status (objective and max_violation NaN
@@ -12,15 +13,15 @@ where the returned point holds NaN or inf).
 
 from __future__ import annotations
 
-import argparse
-import json
+from acopfbench.app.cli import OneLineParser, non_negative_int
+
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m acopfbench.solve", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="acopfbench-solve", description=__doc__.splitlines()[0])
     ap.add_argument("case", help="bundled name (22, 39, 118, ...) or path to a MATPOWER .m file")
     ap.add_argument("--start", choices=["flat", "default", "random", "case"], default="flat",
                     help="flat (MATPOWER), default (IPOPT's own: bounds' midpoints), random or case")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the random start")
+    ap.add_argument("--seed", type=non_negative_int, default=0, help="seed of the random start")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
 
@@ -30,10 +31,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _solve(net, args) -> int:
     """One ACOPF of ``net`` from ``args.start``: the summary printed, exit status 0 on success, else 1."""
+    from acopfbench.core.jsonout import to_json
     from acopfbench.opf.acopf import ACOPF
     res = ACOPF(net).solve(start=args.start, seed=args.seed)
     out = {
         **net.summary(),
+        "source": str(net.source),
         "status": res.status,
         "success": res.success,
         "objective": res.objective,
@@ -43,9 +46,10 @@ def _solve(net, args) -> int:
         "start": res.start,
         "seed": args.seed if args.start == "random" else None,
         "max_violation": res.max_violation,
+        "warnings": list(net.warnings),
     }
     if args.json:
-        print(json.dumps(out))
+        print(to_json(out))
     else:
         print(f"{net.name}: {net.n_bus} buses, {net.n_gen} generators, {net.n_branch} branches")
         print(f"  {res.status} (success={res.success}) from a {res.start} start")

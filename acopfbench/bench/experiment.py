@@ -20,7 +20,7 @@ import pandas as pd
 from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from acopfbench.grid.cases import load_case
-from acopfbench.bench.settings import check_run_settings
+from acopfbench.bench.settings import check_run_settings, check_run_values
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.data.dataset import DatasetSpec, build_dataset
 from acopfbench.data.trainset import training_set
@@ -103,7 +103,8 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    check_run_settings(cfg)  # before the case is read or any dataset is built
+    check_run_settings(cfg)  # every value, before the case is read or any dataset is built
+    check_run_values(cfg)
     net = load_case(cfg.case)
     log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
     spec, ds = get_dataset(cfg, net, progress=progress)

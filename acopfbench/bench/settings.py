@@ -1,27 +1,40 @@
-"""The run settings checked before any work: the values of a composed run config that no run can
-serve, refused with the key, the value and what is expected."""
+"""The run settings checked before any work: every value of a composed run config that no run can
+serve, refused with the key, the value and what is expected (one pass, before the network is read,
+the dataset built or anything trained; the keys no schema knows are the entry points' check,
+:mod:`acopfbench.app.settings`)."""
 
 from __future__ import annotations
 
+from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
-from acopfbench.data.spec import check_count
+from acopfbench.data.spec import LAGRANGIAN_SOLVES, certificate_choice, check_count
 from acopfbench.data.trainset import check_local_frac, check_test_frac, min_samples
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.opf.start import BASELINE_KINDS
+
+#: ``parallel.backend``: joblib's local processes or a Dask cluster.
+BACKENDS = ("loky", "dask")
 
 
 def check_run_settings(cfg, n_samples: int | None = None) -> None:
-    """Refuse, before any work, settings no run can serve: ``local_frac`` outside [0, 1],
-    ``data.test_frac`` outside (0, 1), ``data.shard_size`` < 1, a ``solver.baselines`` entry that
-    is no baseline start (:data:`acopfbench.opf.start.BASELINE_KINDS`), and (given the resolved size)
-    ``data.n_samples`` too small for a training and a test split.  Raises :class:`ConfigError`
-    naming the key, the value and what is expected."""
+    """Refuse, before any work, settings no run can serve (each a :class:`ConfigError` naming the
+    key, the value and what is expected): ``seed`` and ``data.seed`` not integers >= 0;
+    ``local_frac`` outside [0, 1]; the ``data`` group (:func:`check_data_settings`); a
+    ``solver.baselines`` entry that is no baseline start (:data:`acopfbench.opf.start.BASELINE_KINDS`);
+    ``parallel``; and (given the resolved size) ``data.n_samples`` too small for a training and a
+    test split.  The ``model``, ``method`` and ``solver.ipopt`` values are checked by
+    :func:`check_run_values`, which imports torch and IPOPT."""
+    checks.integer("seed", cfg.seed, lo=0)
     check_local_frac(cfg.local_frac)
-    tf = check_test_frac(cfg.data.test_frac)
-    check_count("data.shard_size", cfg.data.shard_size)
+    tf = check_data_settings(cfg.data)
     bad = [b for b in (cfg.solver.baselines or []) if b not in BASELINE_KINDS]
     if bad:
         raise ConfigError(f"solver.baselines={list(cfg.solver.baselines)}: {bad[0]!r} is no paired baseline; "
                           f"expected a list of {', '.join(BASELINE_KINDS)}")
+    checks.choice("parallel.backend", cfg.parallel.backend, BACKENDS)
+    if not isinstance(cfg.parallel.n_jobs, int) or isinstance(cfg.parallel.n_jobs, bool) or cfg.parallel.n_jobs == 0:
+        raise ConfigError(f"parallel.n_jobs={cfg.parallel.n_jobs!r}: expected an integer other than 0 "
+                          f"(the number of processes; -1: one per core)")
     if n_samples is not None:
         need = min_samples(tf)
         if int(n_samples) < need:
@@ -29,3 +42,43 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
                 f"data.n_samples={n_samples}: too few loads for a training and a test split with "
                 f"data.test_frac={tf} (round({tf} * n) test loads, the rest training); expected "
                 f"data.n_samples >= {need}")
+
+
+def check_data_settings(data) -> float:
+    """The ``data`` group: ``n_samples`` (None or >= 1), ``variation`` (None or in [0, 1)),
+    ``seed`` >= 0, ``test_frac`` in (0, 1), ``local_choice``, the Lagrangian variants, the
+    certificate, ``lagrangian_solve``, ``shard_size`` >= 1 and ``discovery``; returns ``test_frac``."""
+    from acopfbench.opf.lagrangian import VARIANTS
+    if data.n_samples is not None:
+        check_count("data.n_samples", data.n_samples)
+    checks.number("data.variation", data.variation, lo=0, hi=1, hi_open=True, none_ok=True)
+    checks.integer("data.seed", data.seed, lo=0)
+    tf = check_test_frac(data.test_frac)
+    checks.choice("data.local_choice", data.local_choice, ("worst", "random"))
+    for v in data.lagrangian_variants or []:
+        checks.choice("data.lagrangian_variants", v, tuple(VARIANTS))
+    certificate_choice(data.certificate)
+    checks.choice("data.lagrangian_solve", data.lagrangian_solve, (None, *LAGRANGIAN_SOLVES))
+    check_count("data.shard_size", data.shard_size)
+    DiscoverySettings.from_dict(dict(data.discovery))
+    return tf
+
+
+def check_run_values(cfg) -> None:
+    """The ``model`` group (:func:`acopfbench.learning.train_config.check_train_config`;
+    ``model.seed`` is the run's ``seed``), the ``method`` group (its name, the settings it reads and
+    their values: :func:`acopfbench.learning.methods.check_method`) and the IPOPT options
+    ``solver.ipopt`` (set on IPOPT itself: :func:`acopfbench.opf.ipopt_options.check_ipopt_options`)."""
+    from acopfbench.learning.methods import check_method
+    from acopfbench.learning.train_config import check_train_config
+    from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS
+    from acopfbench.opf.ipopt_options import check_ipopt_options
+    model = dict(cfg.model)
+    if model.get("seed", cfg.seed) != cfg.seed:
+        raise ConfigError(f"model.seed={model['seed']!r}: the networks are seeded with the run's seed={cfg.seed}; "
+                          f"set seed={model['seed']} instead")
+    check_train_config(model)
+    check_method(dict(cfg.method))
+    user = dict(cfg.solver.ipopt or {})
+    if user:
+        check_ipopt_options({**ACOPF_IPOPT_OPTIONS, **user})

@@ -229,6 +229,8 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path | None = None, n_jobs
         if writable:
             store.remove_stale_tmp()
         ds = _build_locked(spec, store, writable, repair, n_jobs, backend, scheduler_address, progress, need_local)
+        if writable:
+            store.compact_manifest()  # manifest.json alone lists every file of a finished build
     ds.build_time_s = time.perf_counter() - t0
     ds.require_global()
     return ds

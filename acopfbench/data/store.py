@@ -3,12 +3,13 @@
 A dataset folder ``<cache>/<case>-<key>/`` holds ``meta.json``, ``branches.npz`` and
 ``branches.json`` (the nominal optima), the Parquet shards ``shard-NNNNN.samples.parquet`` /
 ``shard-NNNNN.solutions.parquet`` and the Lagrangian-target files
-``shard-NNNNN.lag-<variant>-<vkey>.parquet``, and ``manifest.json``.
+``shard-NNNNN.lag-<variant>-<vkey>.parquet``, and ``manifest.json`` (with its journal,
+:mod:`acopfbench.data.manifest`).
 
 **Integrity.** Every file is written to a temporary name owned by its writer
-(``<name>.tmp-<pid>-<token>``) and renamed, then its SHA-256 and size are recorded in
-``manifest.json`` (read-modify-write under an ``fcntl`` lock on ``.manifest.lock``, replaced
-atomically; the manifest carries the SHA-256 of its own entries).  Parquet files are written with
+(``<name>.tmp-<pid>-<token>``) and renamed, then its SHA-256 and size are recorded in the
+manifest (one line appended to its journal under an ``fcntl`` lock, folded into ``manifest.json``,
+which carries the SHA-256 of its own entries, as the journal grows: :mod:`acopfbench.data.manifest`).  Parquet files are written with
 page checksums (CRC32).  A file is used only when it is listed in the manifest with its size and
 hash: the bytes are read once, hashed, and only then parsed (Parquet with page checksum
 verification).  So flipped bytes, a truncated file, a valid Parquet file rewritten with other
@@ -26,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
-import hashlib
 import io
 import json
 import logging
@@ -40,21 +40,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from acopfbench.core.errors import CacheIntegrityError
+from acopfbench.data.manifest import MANIFEST, MANIFEST_FORMAT, MANIFEST_LOCK, Manifest, sha256  # noqa: F401  (re-exported)
 
 log = logging.getLogger(__name__)
 
-MANIFEST = "manifest.json"
 LOCK = ".lock"
-MANIFEST_LOCK = ".manifest.lock"
-MANIFEST_FORMAT = 1
-
-
-def sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _entries_digest(files: dict) -> str:
-    return sha256(json.dumps(files, sort_keys=True).encode())
 
 
 class DatasetStore:
@@ -62,8 +52,7 @@ class DatasetStore:
 
     def __init__(self, root: Path):
         self.root = Path(root)
-        self._manifest_cache: tuple[tuple[int, int], dict] | None = None
-        self._damaged_reported = False
+        self._manifest = Manifest(self.root)
 
     # -- paths -----------------------------------------------------------------------------------
 
@@ -144,60 +133,21 @@ class DatasetStore:
 
     # -- manifest ----------------------------------------------------------------------------------
 
-    def _read_manifest_file(self) -> tuple[dict, str | None]:
-        """(entries, why the manifest is unusable or None)."""
-        path = self.root / MANIFEST
-        try:
-            raw = path.read_bytes()
-        except FileNotFoundError:
-            return {}, None
-        try:
-            doc = json.loads(raw)
-            files = doc["files"]
-            if doc.get("format") != MANIFEST_FORMAT or doc.get("digest") != _entries_digest(files):
-                return {}, "its entries do not match its digest"
-            return files, None
-        except (ValueError, KeyError, TypeError) as exc:
-            return {}, f"not a valid manifest ({type(exc).__name__}: {exc})"
-
     def manifest(self) -> dict:
-        """name -> {"sha256", "bytes"} (re-read when the file changed; empty when damaged)."""
-        path = self.root / MANIFEST
-        try:
-            st = path.stat()
-            stamp = (st.st_mtime_ns, st.st_size, st.st_ino)
-        except FileNotFoundError:
-            stamp = None
-        if self._manifest_cache is not None and self._manifest_cache[0] == stamp:
-            return self._manifest_cache[1]
-        files, why = self._read_manifest_file()
-        if why and not self._damaged_reported:
-            log.warning("%s is damaged (%s): no file of this dataset can be verified against it", path, why)
-            self._damaged_reported = True
-        self._manifest_cache = (stamp, files)
-        return files
+        """name -> {"sha256", "bytes"} (:class:`~acopfbench.data.manifest.Manifest`: manifest.json and
+        its journal; empty when manifest.json is damaged)."""
+        return self._manifest.entries()
 
     def manifest_problem(self) -> str | None:
-        return self._read_manifest_file()[1]
+        return self._manifest.read_file()[1]
+
+    def compact_manifest(self) -> None:
+        """Fold the manifest's journal into manifest.json (at the end of a build)."""
+        self._manifest.compact()
 
     def _record(self, name: str, entry: dict) -> None:
-        """Add one file's entry: read-modify-write of the manifest under its lock (workers of one
-        build write concurrently), replaced atomically."""
-        fd = os.open(self.root / MANIFEST_LOCK, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            files, _ = self._read_manifest_file()
-            files[name] = entry
-            doc = {"format": MANIFEST_FORMAT, "files": dict(sorted(files.items())), "digest": _entries_digest(files)}
-            tmp = self.root / f"{MANIFEST}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-            try:
-                tmp.write_text(json.dumps(doc, indent=1, sort_keys=True))
-                os.replace(tmp, self.root / MANIFEST)
-            finally:
-                tmp.unlink(missing_ok=True)
-        finally:
-            os.close(fd)
-        self._manifest_cache = None
+        """Add one file's entry to the manifest (one journal line: linear in the number of files)."""
+        self._manifest.record(name, entry)
 
     # -- verification --------------------------------------------------------------------------------
 

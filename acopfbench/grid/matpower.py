@@ -29,6 +29,8 @@ import numpy as np
 
 from acopfbench.core.errors import InputError
 from acopfbench.grid.matexpr import MAX_NESTING, ExprError, Parser, clip, evaluate  # noqa: F401  (MAX_NESTING, evaluate re-exported)
+from acopfbench.grid import fields
+from acopfbench.grid.fields import REQUIRED_TABLES  # noqa: F401  (re-exported)
 
 # MATPOWER column indices (0-based), named as in MATPOWER's idx_bus / idx_gen / idx_brch / idx_cost.
 BUS_I, BUS_TYPE, PD, QD, GS, BS, BUS_AREA, VM, VA, BASE_KV, ZONE, VMAX, VMIN = range(13)
@@ -40,8 +42,6 @@ PQ, PV, REF, NONE = 1, 2, 3, 4
 
 # Bus-table columns appended by MATPOWER's OPF (in result files): LAM_P, LAM_Q, MU_VMAX, MU_VMIN.
 LAM_P, LAM_Q, MU_VMAX, MU_VMIN = 13, 14, 15, 16
-
-REQUIRED_TABLES = {"bus": 13, "gen": 10, "branch": 11}
 
 #: MATPOWER's name of each column (idx_bus, idx_gen, idx_brch, idx_cost), by table and index, for
 #: error messages; gencost columns from COST on are the coefficients.
@@ -220,14 +220,22 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
             fld, opener = m.group("field"), m.group("open")
             body, i = _read_block(lines, i, lineno, m.group("rest"), fld, "]" if opener == "[" else "}", path)
             if opener == "[":
-                tables[fld], row_lines[fld] = _parse_table(path, body)
+                table, lines_of_rows = _parse_table(path, body)
+                _refuse(path, lineno, fields.check_value(fld, table))
+                if fld in fields.SCALAR_FIELDS:
+                    text_fields[fld] = fields.as_scalar(table)
+                else:
+                    tables[fld], row_lines[fld] = table, lines_of_rows
+                    _refuse(path, lineno, fields.check_shapes(tables))
             else:
                 text_fields[fld] = _parse_cell("\n".join(t for _, t in body))
-            continue
-        for stmt in _split_statements(line):
-            _apply_statement(stmt, path, lineno, tables, text_fields, modifications)
-            if stmt.startswith("mpc.version"):
-                version_seen = True
+                _refuse(path, lineno, fields.check_value(fld, "{...}"))
+        else:
+            for stmt in _split_statements(line):
+                _apply_statement(stmt, path, lineno, tables, text_fields, modifications)
+                _refuse(path, lineno, fields.check_shapes(tables), f"after {clip(stmt)}, ")
+                if stmt.startswith("mpc.version"):
+                    version_seen = True
         if "baseMVA" in text_fields:
             base_mva = text_fields.pop("baseMVA")
             field_lines["baseMVA"] = lineno
@@ -235,6 +243,12 @@ def parse_case(text: str, path: str | Path = "<string>") -> MatpowerCase:
     return MatpowerCase(name=name, path=str(path), base_mva=float(base_mva), tables=tables,
                         text_fields=text_fields, modifications=modifications, row_lines=row_lines,
                         field_lines=field_lines)
+
+
+def _refuse(path, lineno: int, problem: str | None, prefix: str = "") -> None:
+    """Raise :class:`MatpowerParseError` at ``path:lineno`` when a field check found ``problem``."""
+    if problem:
+        raise MatpowerParseError(path, lineno, prefix + problem)
 
 
 def _read_block(lines: list[str], i: int, lineno: int, rest: str, fld: str, closer: str,
@@ -264,17 +278,15 @@ def _read_block(lines: list[str], i: int, lineno: int, rest: str, fld: str, clos
 
 
 def _check_case(path, tables: dict[str, np.ndarray], version, version_seen: bool, base_mva) -> None:
-    """The format version (2, where given), ``baseMVA`` and the required tables with enough columns."""
+    """The format version (2, where given), ``baseMVA`` and the required tables (their shapes were
+    checked after each statement)."""
     if version_seen and str(version) != "2":
         raise MatpowerParseError(path, 0, f"MATPOWER case format version {version!r} is not supported (expected '2')")
     if base_mva is None:
         raise MatpowerParseError(path, 0, "no mpc.baseMVA found (expected 'mpc.baseMVA = 100;')")
-    for tab, ncol in REQUIRED_TABLES.items():
+    for tab in REQUIRED_TABLES:
         if tab not in tables:
             raise MatpowerParseError(path, 0, f"no mpc.{tab} table found (expected 'mpc.{tab} = [ ... ];')")
-        if tables[tab].shape[0] == 0 or tables[tab].shape[1] < ncol:
-            raise MatpowerParseError(
-                path, 0, f"mpc.{tab} has {tables[tab].shape[1]} columns, expected at least {ncol}")
 
 
 def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
@@ -303,14 +315,16 @@ def _apply_statement(stmt, path, lineno, tables, text_fields, modifications):
         fld, rhs = m.group("field"), m.group("rhs")
         sm = _STRING.match(rhs)
         if sm:
+            _refuse(path, lineno, fields.check_value(fld, sm.group("s")))
             text_fields[fld] = sm.group("s")
             return
         try:
             value = evaluate(rhs, tables)
         except ExprError as exc:
             raise MatpowerParseError(path, lineno, f"cannot evaluate {clip(stmt)}: {exc}") from None
-        if fld == "baseMVA":
-            text_fields["baseMVA"] = float(value)
+        _refuse(path, lineno, fields.check_value(fld, value))
+        if fld in fields.SCALAR_FIELDS:
+            text_fields[fld] = fields.as_scalar(value)
         elif np.ndim(value) == 0:
             text_fields[fld] = float(value)
         else:

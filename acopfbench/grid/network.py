@@ -10,6 +10,7 @@ as are the rows of the file that each generator and branch came from.
 from __future__ import annotations
 
 import hashlib
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,8 @@ from acopfbench.grid import matpower as mp
 from acopfbench.core.errors import NetworkError  # noqa: F401  (re-exported)
 from acopfbench.grid.matpower import MatpowerCase, MatpowerParseError, read_case  # noqa: F401  (re-exported)
 from acopfbench.grid.validation import check_structure, validate_network, where
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -60,12 +63,13 @@ class Network:
     r: np.ndarray
     x: np.ndarray
     b: np.ndarray
-    rate_a: np.ndarray  # p.u., inf where the file has 0 (unlimited)
+    rate_a: np.ndarray  # p.u., |RATE_A| (MATPOWER's reading of a negative one), inf where the file has 0 (unlimited)
     tap: np.ndarray  # off-nominal ratio (1 where the file has 0)
     shift: np.ndarray  # rad
     angmin: np.ndarray  # rad, -inf where the file has <= -360 degrees
     angmax: np.ndarray  # rad, +inf where the file has >= 360 degrees
     case: MatpowerCase | None = field(default=None, repr=False)
+    warnings: list[str] = field(default_factory=list, repr=False)  # what the reader corrected, and why
 
     # sizes ------------------------------------------------------------------------------------
     @property
@@ -231,8 +235,15 @@ def _internal_buses(case: MatpowerCase) -> tuple[np.ndarray, np.ndarray]:
     """(in-service mask of the file's bus rows, external numbers of the in-service buses): the
     internal bus ``i`` is the ``i``-th bus of type 1-3; numbers must be unique."""
     bus_ids_all = case.bus[:, mp.BUS_I].astype(int)
-    if len(set(bus_ids_all.tolist())) != len(bus_ids_all):
-        raise NetworkError(f"{case.path}: duplicate bus numbers in mpc.bus")
+    ids, counts = np.unique(bus_ids_all, return_counts=True)
+    if np.any(counts > 1):
+        dup = ids[counts > 1]
+        rows = np.flatnonzero(bus_ids_all == dup[0])
+        more = f"; also duplicated: {', '.join(str(b) for b in dup[1:6])}{' ...' if len(dup) > 6 else ''}" \
+            if len(dup) > 1 else ""
+        raise NetworkError(f"{where(case, case.path, 'bus', int(rows[1]))}mpc.bus rows "
+                           f"{', '.join(str(r + 1) for r in rows)} have the same BUS_I = {dup[0]}{more}: "
+                           f"expected a unique number per bus")
     keep_bus = case.bus[:, mp.BUS_TYPE] != mp.NONE
     return keep_bus, bus_ids_all[keep_bus]
 
@@ -255,7 +266,7 @@ def _branch_limits(br: np.ndarray, base: float) -> tuple[np.ndarray, np.ndarray,
     """(tap, rate_a, angmin, angmax) of the in-service branch rows ``br``, per unit and radians."""
     tap = br[:, mp.TAP].copy()
     tap[tap == 0] = 1.0
-    rate = br[:, mp.RATE_A] / base
+    rate = np.abs(br[:, mp.RATE_A]) / base  # MATPOWER limits |S|^2 <= RATE_A^2: a negative rating is |RATE_A|
     rate = np.where((rate > 0) | np.isnan(rate), rate, np.inf)  # NaN kept for validate() to name
     # MATPOWER's opf_setup: a branch is angle-constrained when either limit is non-zero and inside
     # (-360, 360) degrees; its limits then apply as given, with values beyond +-360 as +-inf.
@@ -289,8 +300,9 @@ def _build(case: MatpowerCase) -> Network:
     if len(ref) == 0:
         raise NetworkError(f"{case.path}: no reference bus (type 3) in mpc.bus")
     tap, rate, angmin, angmax = _branch_limits(br, base)
+    notes = _negative_rating_notes(case, br_rows)
 
-    return Network(
+    net = Network(
         name=case.name, source=case.path, base_mva=base, case=case,
         bus_ids=bus_ids, bus_rows=np.flatnonzero(keep_bus), bus_type=b[:, mp.BUS_TYPE].astype(int),
         pd=b[:, mp.PD] / base, qd=b[:, mp.QD] / base, gs=b[:, mp.GS] / base, bs=b[:, mp.BS] / base,
@@ -303,6 +315,26 @@ def _build(case: MatpowerCase) -> Network:
         x=br[:, mp.BR_X].copy(), b=br[:, mp.BR_B].copy(), rate_a=rate, tap=tap, shift=np.deg2rad(br[:, mp.SHIFT]),
         angmin=angmin, angmax=angmax,
     )
+    for note in notes:
+        log.warning("%s", note)
+    net.warnings.extend(notes)
+    return net
+
+
+def _negative_rating_notes(case: MatpowerCase, br_rows: np.ndarray) -> list[str]:
+    """The warning on the in-service branches with a negative RATE_A, which are read as MATPOWER
+    reads them (the limit ``|S|^2 <= RATE_A^2``, i.e. ``|RATE_A|``); empty when there are none."""
+    rates = case.branch[br_rows, mp.RATE_A]
+    neg = br_rows[rates < 0]
+    if not neg.size:
+        return []
+    k = int(neg[0])
+    f, t = (int(case.branch[k, c]) for c in (mp.F_BUS, mp.T_BUS))
+    v = float(case.branch[k, mp.RATE_A])
+    more = f" (and {neg.size - 1} more branch(es): rows {', '.join(str(r + 1) for r in neg[1:6])}" \
+           f"{' ...' if neg.size > 6 else ''})" if neg.size > 1 else ""
+    return [f"{where(case, case.path, 'branch', k)}mpc.branch row {k + 1} (bus {f} - bus {t}), column RATE_A = "
+            f"{v:g}{more}: a negative rating, read as MATPOWER reads it, the limit |RATE_A| = {abs(v):g} MVA"]
 
 
 def read_network(path: str | Path) -> Network:

@@ -24,7 +24,8 @@ def validate_network(net):
     QMIN, ANGMIN, ``+Inf`` for PMAX, QMAX, RATE_A, ANGMAX); ``VMIN <= VMAX``,
     ``PMIN <= PMAX``, ``QMIN <= QMAX``; generator buses and both branch ends are in-service
     buses of the network and a branch joins two different buses; no branch with r = x = 0;
-    finite polynomial cost coefficients; at least one reference bus.  A failure raises
+    finite polynomial cost coefficients; at least one reference bus, and one in each island, whose
+    load has a generator (:func:`_check_islands`).  A failure raises
     :class:`NetworkError` naming the file, the line where the reader knows it, the table, the
     row of that table (1-based, as in the file), the column (MATPOWER's name) and what was
     expected."""
@@ -36,7 +37,41 @@ def validate_network(net):
     _check_costs(net)
     if len(net.ref) == 0:
         raise NetworkError(f"{net.source}: no reference bus (type 3) in mpc.bus")
+    _check_islands(net)
     return net
+
+
+def _check_islands(net) -> None:
+    """Each island (connected component of the in-service buses through in-service branches) has
+    a reference bus, which fixes its angles, and a generator where it has load (MATPOWER's
+    ``find_islands``; an island without either has arbitrary angles or no feasible point)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = net.n_bus
+    adj = coo_matrix((np.ones(net.n_branch), (net.f_bus, net.t_bus)), shape=(n, n))
+    n_islands, label = connected_components(adj, directed=False)
+    if n_islands == 1:
+        return
+    has_ref = np.zeros(n_islands, bool)
+    has_ref[label[net.ref]] = True
+    has_gen = np.zeros(n_islands, bool)
+    has_gen[label[net.gen_bus]] = True
+    loaded = np.bincount(label, weights=(np.abs(net.pd) + np.abs(net.qd) > 0), minlength=n_islands) > 0
+    for island in np.argsort([np.min(np.flatnonzero(label == c)) for c in range(n_islands)]):
+        buses = np.flatnonzero(label == island)
+        if loaded[island] and not has_gen[island]:
+            why = ("load and no in-service generator: no power can reach it; expected a generator in every "
+                   "island with load (connect it, or take its buses out with type 4)")
+        elif not has_ref[island]:
+            why = ("no reference bus (type 3): its voltage angles would be arbitrary; expected one reference "
+                   "bus per island (make one of its generator buses type 3, or take its buses out with type 4)")
+        else:
+            continue
+        names = ", ".join(str(int(b)) for b in net.bus_ids[buses[:8]]) + (" ..." if len(buses) > 8 else "")
+        what = f"buses {names} ({len(buses)} of {n}) form" if len(buses) > 1 else f"bus {names} (1 of {n}) is"
+        raise NetworkError(f"{where(net.case, net.source, 'bus', _file_row(net, 'bus', int(buses[0])))}mpc.bus: "
+                           f"{what} an island, joined to the rest by no in-service branch, with {why}")
 
 
 def _check_finite(net) -> None:
@@ -208,3 +243,19 @@ def check_structure(case: MatpowerCase) -> None:
     if case.gencost is not None and case.gencost.size:
         refuse("gencost", mp.MODEL, np.isfinite, "1 (piecewise linear) or 2 (polynomial)")
         refuse("gencost", mp.NCOST, lambda v: integer(v) & (v >= 0), "a non-negative integer number of coefficients")
+        _check_cost_columns(case)
+
+
+def _check_cost_columns(case: MatpowerCase) -> None:
+    """Each gencost row has the columns its NCOST asks for (NCOST coefficients for the polynomial
+    model 2, NCOST (x, y) pairs for model 1), checked before any array is sized by NCOST."""
+    gc = case.gencost
+    need = np.where(gc[:, mp.MODEL] == mp.PW_LINEAR, 2, 1) * gc[:, mp.NCOST]
+    bad = np.flatnonzero(mp.COST + need > gc.shape[1])
+    if bad.size:
+        k = int(bad[0])
+        what = "(x, y) pairs" if gc[k, mp.MODEL] == mp.PW_LINEAR else "coefficients"
+        raise NetworkError(f"{where(case, case.path, 'gencost', k)}mpc.gencost row {k + 1}, column NCOST = "
+                           f"{_fmt_value(gc[k, mp.NCOST])}: asks for that many cost {what}, but the row has "
+                           f"{gc.shape[1] - mp.COST} column(s) after NCOST: expected NCOST <= "
+                           f"{(gc.shape[1] - mp.COST) // (2 if gc[k, mp.MODEL] == mp.PW_LINEAR else 1)}")

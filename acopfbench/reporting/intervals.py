@@ -29,10 +29,20 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from acopfbench.core import checks
 from acopfbench.core.tolerances import GLOBAL_RTOL
 
 #: the keys of a sweep point
 POINT = ["case", "method", "local_frac"]
+
+
+def check_report_settings(n_boot, level, boot_seed, key: str = "report") -> None:
+    """Refuse bootstrap settings no interval can be computed with: ``level`` outside (0, 1) (a
+    level of -0.5 or 1.5 gives reversed or empty bounds), ``n_boot`` < 1, ``boot_seed`` < 0
+    (:class:`~acopfbench.core.errors.ConfigError` naming the key)."""
+    checks.number(f"{key}.level", level, lo=0, hi=1, lo_open=True, hi_open=True)
+    checks.integer(f"{key}.n_boot", n_boot, lo=1)
+    checks.integer(f"{key}.boot_seed", boot_seed, lo=0)
 
 
 @dataclass(frozen=True)

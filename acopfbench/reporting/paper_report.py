@@ -27,7 +27,7 @@ import pandas as pd
 from acopfbench.reporting.run_reader import latest, open_experiment, sweep_ids
 from acopfbench.grid.cases import ALIASES
 from acopfbench.reporting.paper_figures import TwoBus, fig_2bus, fig_39_time, fig_cost_ratio, instances  # noqa: F401  (re-exported)
-from acopfbench.reporting.intervals import aggregate, fmt
+from acopfbench.reporting.intervals import aggregate, check_report_settings, fmt
 
 log = logging.getLogger(__name__)
 
@@ -256,6 +256,7 @@ def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None =
     when given; the report is then also logged to the sweep's parent run).  ``n_boot``, ``level``
     and ``boot_seed``: the intervals' bootstrap (:func:`acopfbench.reporting.intervals.aggregate`);
     ``sections``: REPORT.md's sections (default :data:`SECTIONS`)."""
+    check_report_settings(n_boot, level, boot_seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(uri, experiment, sweep)

@@ -1,13 +1,17 @@
 """A Hydra multirun as one MLflow parent run with one child run per job (:class:`SweepCallback`),
 and the sweep's summary table (``summary.csv``: job, case, method, local_frac, seed, cost ratio,
-global rate, IPOPT median time, status) written when it ends.  An interrupted or crashed sweep
-is ended by :func:`close_open_sweep` (parent run KILLED or FAILED, children left RUNNING KILLED)."""
+global rate, IPOPT median time, status) written when it ends.  A sweep in which a job failed ends
+its parent run FAILED, tagged with the count (``acopfbench.jobs_failed``), and :func:`last_sweep`
+tells the entry point, which exits non-zero.  An interrupted or crashed sweep is ended by
+:func:`close_open_sweep` (parent run KILLED or FAILED, children left RUNNING KILLED).  A job that
+did not finish is never listed RUNNING once its sweep is over: FAILED, or KILLED after a signal."""
 
 from __future__ import annotations
 
 import atexit
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 from acopfbench.core.progress import install_signal_handlers
@@ -50,9 +54,10 @@ class SweepCallback(Callback):
         sweep_dir = Path(config.hydra.sweep.dir)
         table = None
         try:
-            table = write_summary(sweep_dir)
+            table = write_summary(sweep_dir, unfinished="FAILED")  # the sweep is over: no job still runs
         except Exception:  # the summary must not turn a finished sweep into a failed one
             log.warning("could not write the sweep's summary", exc_info=True)
+        outcome = _record_outcome(sweep_dir, table)
         tr = config.get("tracking")
         f = sweep_dir / PARENT_FILE
         if tr is None or not tr.enabled or not f.exists():
@@ -60,19 +65,49 @@ class SweepCallback(Callback):
         t = Tracker(True, tr.uri, tr.experiment)
         t.run_id = f.read_text().strip()
         if t.enabled:
-            try:
-                children = t.client.search_runs([t.experiment_id], f"tags.mlflow.parentRunId = '{t.run_id}'")
-                failed = sum(r.info.status == "FAILED" for r in children)
-                t.log_metrics({"jobs": len(children), "jobs_failed": failed})
-            except Exception:
-                pass
+            t.log_metrics({"jobs": outcome.jobs, "jobs_failed": outcome.failed, "jobs_killed": outcome.killed})
+            t.set_tag("acopfbench.jobs_failed", str(outcome.failed + outcome.killed))
             if table is not None:
                 t.log_artifact(sweep_dir / SUMMARY_FILE)
             for name in ("multirun.yaml",):
                 if (sweep_dir / name).exists():
                     t.log_artifact(sweep_dir / name)
-        t.end("FINISHED")
+        t.end("FAILED" if outcome.unfinished else "FINISHED")
         _OPEN_SWEEPS.pop(t.run_id, None)
+
+
+@dataclass
+class SweepOutcome:
+    """How a sweep's jobs ended (from its summary table)."""
+
+    sweep_dir: Path
+    jobs: int
+    failed: int
+    killed: int
+
+    @property
+    def unfinished(self) -> int:
+        return self.failed + self.killed
+
+    def describe(self) -> str:
+        return (f"{self.unfinished} of {self.jobs} jobs of the sweep did not finish ({self.failed} FAILED, "
+                f"{self.killed} KILLED; {self.sweep_dir / SUMMARY_FILE})")
+
+
+_LAST_SWEEP: list[SweepOutcome] = []
+
+
+def _record_outcome(sweep_dir: Path, table) -> SweepOutcome:
+    n = 0 if table is None else len(table)
+    status = [] if table is None else list(table.status)
+    outcome = SweepOutcome(sweep_dir, n, status.count("FAILED"), status.count("KILLED"))
+    _LAST_SWEEP[:] = [outcome]
+    return outcome
+
+
+def last_sweep() -> SweepOutcome | None:
+    """The outcome of the last sweep this process ended (None when it ran none)."""
+    return _LAST_SWEEP[0] if _LAST_SWEEP else None
 
 
 def _launcher_name(config) -> str:
@@ -99,7 +134,7 @@ def close_open_sweep(status: str = "KILLED") -> None:
     while _OPEN_SWEEPS:
         rid, (t, sweep_dir) = _OPEN_SWEEPS.popitem()
         try:
-            if write_summary(sweep_dir) is not None:
+            if write_summary(sweep_dir, unfinished="KILLED" if status == "KILLED" else "FAILED") is not None:
                 t.log_artifact(sweep_dir / SUMMARY_FILE)
         except Exception:
             log.debug("summary of an interrupted sweep failed", exc_info=True)
@@ -118,11 +153,12 @@ SUMMARY_COLUMNS = ["job", "case", "method", "local_frac", "seed", "cost_ratio_me
                    "ipopt_time_median_s", "status", "run_dir"]
 
 
-def sweep_summary(sweep_dir: str | Path):
+def sweep_summary(sweep_dir: str | Path, unfinished: str = "RUNNING"):
     """One row per job directory of a sweep (job, case, method, local_frac, seed, cost ratio,
     global rate, IPOPT median time, status), from each job's saved ``.hydra/config.yaml`` and
     ``metrics.json``: status FINISHED (metrics written), FAILED (``error.txt``), KILLED
-    (``interrupted.txt``) or RUNNING (none of them: not finished)."""
+    (``interrupted.txt``), or ``unfinished`` for none of them (RUNNING while the sweep runs;
+    FAILED or KILLED once it has ended, the job having stopped without a word)."""
     import pandas as pd
     from omegaconf import OmegaConf
     rows = []
@@ -133,7 +169,7 @@ def sweep_summary(sweep_dir: str | Path):
         cfg = OmegaConf.load(cfg_file)
         m = json.loads((d / "metrics.json").read_text()) if (d / "metrics.json").exists() else {}
         status = ("FINISHED" if m else "FAILED" if (d / "error.txt").exists()
-                  else "KILLED" if (d / "interrupted.txt").exists() else "RUNNING")
+                  else "KILLED" if (d / "interrupted.txt").exists() else unfinished)
         rows.append({"job": d.name, "case": str(cfg.get("case")), "method": str(OmegaConf.select(cfg, "method.name")),
                      "local_frac": cfg.get("local_frac"), "seed": cfg.get("seed"),
                      "cost_ratio_mean": m.get("cost_ratio_mean"), "global_rate": m.get("global_rate"),
@@ -151,13 +187,14 @@ def format_summary(df) -> str:
     return shown.to_string(index=False)
 
 
-def write_summary(sweep_dir: str | Path):
+def write_summary(sweep_dir: str | Path, unfinished: str = "RUNNING"):
     """Write ``summary.csv`` into the sweep directory and print the table (the multirun's last
-    output); returns the table, or None when the sweep has no job directories."""
+    output); returns the table, or None when the sweep has no job directories.  ``unfinished``: the
+    status of a job that left no result (:func:`sweep_summary`)."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.is_dir():
         return None
-    df = sweep_summary(sweep_dir)
+    df = sweep_summary(sweep_dir, unfinished)
     if not len(df):
         return None
     df.to_csv(sweep_dir / SUMMARY_FILE, index=False)

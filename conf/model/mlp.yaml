@@ -8,3 +8,4 @@ max_epochs: 400
 patience: 30
 val_frac: 0.1
 device: auto
+seed: ${seed}   # the run's seed (recorded as such in each job's config.yaml)

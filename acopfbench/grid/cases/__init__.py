@@ -15,6 +15,7 @@ MATPOWER file is loaded by path.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from acopfbench.core.errors import InputError
@@ -22,6 +23,7 @@ from acopfbench.grid.matpower import read_case, write_case
 from acopfbench.grid.network import Network, from_case
 
 HERE = Path(__file__).resolve().parent
+log = logging.getLogger(__name__)
 
 #: registry name -> (bundled file, source description, modification description)
 BUNDLED: dict[str, tuple[str, str, str]] = {
@@ -58,27 +60,39 @@ def valid_names() -> list[str]:
 
 
 def resolve(name_or_path: str | int) -> Path:
-    """Path of a bundled network (by alias or file name) or of an existing ``.m`` file."""
-    key = str(name_or_path)
-    key = ALIASES.get(key, key)
-    stem = key[:-2] if key.endswith(".m") and key[:-2] in BUNDLED else key
-    if stem in BUNDLED:
-        return HERE / BUNDLED[stem][0]
-    p = Path(key).expanduser()
-    if p.suffix == ".m" and p.is_file():
+    """Path of the network ``name_or_path`` names: a file that exists there is the user's file,
+    always (``case22loop.m`` in the working directory is that file, not the bundled network of the
+    same name); otherwise a bundled network by alias or name (``22``, ``case22loop``,
+    ``case22loop.m``); otherwise :class:`UnknownCaseError`."""
+    given = str(name_or_path)
+    p = Path(given).expanduser()
+    if p.is_file():
         return p
-    if p.suffix == ".m":
+    key = ALIASES.get(given, given)
+    stem = key[:-2] if key.endswith(".m") and key[:-2] in BUNDLED else key
+    if stem in BUNDLED and "/" not in given:
+        return HERE / BUNDLED[stem][0]
+    if p.suffix == ".m" or "/" in given:
         raise UnknownCaseError(f"case file {str(p)!r} does not exist")
     raise UnknownCaseError(
         f"unknown case {key!r}; valid: {', '.join(valid_names())}, or a path to a MATPOWER .m file")
 
 
+def is_bundled(path: Path) -> bool:
+    """Whether ``path`` (from :func:`resolve`) is one of the bundled files."""
+    return Path(path).resolve().parent == HERE
+
+
 def load_case(name_or_path: str | int) -> Network:
-    """The :class:`Network` of a registry name (``22``, ``39``, ``118``, ``case22loop``, ...) or a path."""
+    """The :class:`Network` of a registry name (``22``, ``39``, ``118``, ``case22loop``, ...) or a
+    path (:func:`resolve`: an existing file first); logs which of the two it took."""
     path = resolve(name_or_path)
     net = from_case(read_case(path))
-    if path.parent == HERE:
+    if is_bundled(path):
         net.name = path.stem
+        log.info("case %r: the bundled network %s (%s)", str(name_or_path), path.stem, path)
+    else:
+        log.info("case %r: the file %s", str(name_or_path), path.resolve())
     return net
 
 

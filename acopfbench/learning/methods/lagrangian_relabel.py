@@ -17,6 +17,10 @@ import time
 import numpy as np
 import pandas as pd
 
+from functools import partial
+
+from acopfbench.core import checks
+from acopfbench.core.errors import DatasetError
 from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.learning.models import MLPRegressor
 from acopfbench.core.progress import Progress
@@ -27,6 +31,8 @@ from acopfbench.learning.methods.lagrangian import LagrangianMethod
 
 class LagrangianRelabel(Method):
     name = "lagrangian_relabel"
+    params_checks = {**LagrangianMethod.params_checks, "dual": checks.boolean,
+                     "start_options": partial(checks.choice, options=("near", "warm", "default"))}
 
     def fit(self, train: pd.DataFrame) -> dict:
         nlp = self.ctx.acopf
@@ -47,6 +53,7 @@ class LagrangianRelabel(Method):
                 keep.append(i)
                 costs.append(res.objective)
                 labels.append(r.objective)
+        _require_relabelled(len(keep), len(train), sum(st is None for st in pred.starts))
         keep = np.array(keep, dtype=int)
         x = loads_matrix(train)[keep]
         self.dual = bool(self.params.get("dual", False))
@@ -87,3 +94,17 @@ class LagrangianRelabel(Method):
             else:
                 starts.append(Start(self.name, x0, options=dict(NEAR_START_OPTIONS) if preset != "default" else {}))
         return Prediction(starts=starts, inference_time_s=t_inf)
+
+
+#: The fewest relabelled training loads the network is trained on (one for training, one for validation).
+MIN_RELABELLED = 2
+
+
+def _require_relabelled(n_kept: int, n_train: int, n_unusable: int) -> None:
+    """Refuse to train on fewer than :data:`MIN_RELABELLED` loads that Algorithm 1 relabelled."""
+    if n_kept < MIN_RELABELLED:
+        raise DatasetError(
+            f"method=lagrangian_relabel: Algorithm 1 reached an ACOPF solution on {n_kept} of the {n_train} "
+            f"training loads ({n_unusable} predicted starts unusable, {n_train - n_kept - n_unusable} solves "
+            f"failed), too few to train on (at least {MIN_RELABELLED}); expected a training set Algorithm 1 can "
+            f"relabel: more loads (data.n_samples), a lower local_frac, or another method.variant")
