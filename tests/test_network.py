@@ -168,7 +168,7 @@ def test_piecewise_linear_cost_error_names_the_line(tmp_path):
 
 @pytest.mark.parametrize("extra, message", [
     ("mpc.bus(1,2) = 1;\n", "no reference bus"),
-    ("mpc.bus(2,1) = 1;\n", "duplicate bus numbers"),
+    ("mpc.bus(2,1) = 1;\n", r"mpc.bus rows 1, 2: duplicate bus number BUS_I = 1"),
     ("mpc.branch(1,3) = 0;\nmpc.branch(1,4) = 0;\n", "zero impedance"),
     ("mpc.gen(1,1) = 99;\n", "refers to bus 99"),
     ("mpc.gencost = [2 0 0 2 1 0];\n", "gencost has 1 rows"),

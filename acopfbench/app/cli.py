@@ -85,10 +85,13 @@ def override_error_line(exc: BaseException, schema=None) -> str:
     """Hydra's refusal of an override as one line; for a key the config does not have, the nearest
     known key of ``schema`` and where free-form values go (never Hydra's ``+key`` suggestion, which
     would add the typo)."""
-    from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+    import re
+
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
     cause = exc.__cause__
-    key = getattr(cause, "full_key", None)
-    if isinstance(cause, ConfigKeyError) and key and "not in struct" in str(cause):
+    m = re.match(r"Could not override '([^']+)'", str(exc))
+    key = m.group(1) if m else getattr(cause, "full_key", None)
+    if isinstance(cause, (ConfigKeyError, ConfigAttributeError)) and key and "not in" in str(cause):
         near = ""
         if schema is not None:
             from acopfbench.app.settings import schema_keys
@@ -97,9 +100,10 @@ def override_error_line(exc: BaseException, schema=None) -> str:
             near = f"; did you mean {hit}?" if hit else ""
         return (f"{key}: no such setting{near} (a free-form value goes under extra: "
                 f"++extra.{key.rsplit('.', 1)[-1]}=...)")
-    parts = [str(exc)] + ([str(cause)] if isinstance(cause, OmegaConfBaseException) else [])
-    return " ".join(line.strip() for p in parts for line in p.splitlines()
-                    if line.strip() and not line.strip().startswith(("full_key:", "object_type=", "To append")))
+    parts = [str(exc).split("Config search path")[0]] + ([str(cause)] if isinstance(cause, OmegaConfBaseException) else [])
+    skip = ("full_key:", "object_type=", "reference_type=", "To append")
+    return " ".join(line.strip() for p in parts for line in p.splitlines() if line.strip()
+                    and not line.strip().startswith(skip))
 
 
 def one_line(exc: BaseException) -> str:

@@ -21,8 +21,8 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
     key, the value and what is expected): ``seed`` and ``data.seed`` not integers >= 0;
     ``local_frac`` outside [0, 1]; the ``data`` group (:func:`check_data_settings`); a
     ``solver.baselines`` entry that is no baseline start (:data:`acopfbench.opf.start.BASELINE_KINDS`);
-    ``parallel``; and (given the resolved size) ``data.n_samples`` too small for a training and a
-    test split.  The ``model``, ``method`` and ``solver.ipopt`` values are checked by
+    ``parallel``; and ``data.n_samples`` (or the resolved size ``n_samples``) too small for a
+    training and a test split.  The ``model``, ``method`` and ``solver.ipopt`` values are checked by
     :func:`check_run_values`, which imports torch and IPOPT."""
     checks.integer("seed", cfg.seed, lo=0)
     check_local_frac(cfg.local_frac)
@@ -35,6 +35,7 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
     if not isinstance(cfg.parallel.n_jobs, int) or isinstance(cfg.parallel.n_jobs, bool) or cfg.parallel.n_jobs == 0:
         raise ConfigError(f"parallel.n_jobs={cfg.parallel.n_jobs!r}: expected an integer other than 0 "
                           f"(the number of processes; -1: one per core)")
+    n_samples = cfg.data.n_samples if n_samples is None else n_samples
     if n_samples is not None:
         need = min_samples(tf)
         if int(n_samples) < need:
@@ -49,8 +50,7 @@ def check_data_settings(data) -> float:
     ``seed`` >= 0, ``test_frac`` in (0, 1), ``local_choice``, the Lagrangian variants, the
     certificate, ``lagrangian_solve``, ``shard_size`` >= 1 and ``discovery``; returns ``test_frac``."""
     from acopfbench.opf.lagrangian import VARIANTS
-    if data.n_samples is not None:
-        check_count("data.n_samples", data.n_samples)
+    checks.integer("data.n_samples", data.n_samples, none_ok=True)  # its lower bound: check_run_settings
     checks.number("data.variation", data.variation, lo=0, hi=1, hi_open=True, none_ok=True)
     checks.integer("data.seed", data.seed, lo=0)
     tf = check_test_frac(data.test_frac)

@@ -242,7 +242,7 @@ def _internal_buses(case: MatpowerCase) -> tuple[np.ndarray, np.ndarray]:
         more = f"; also duplicated: {', '.join(str(b) for b in dup[1:6])}{' ...' if len(dup) > 6 else ''}" \
             if len(dup) > 1 else ""
         raise NetworkError(f"{where(case, case.path, 'bus', int(rows[1]))}mpc.bus rows "
-                           f"{', '.join(str(r + 1) for r in rows)} have the same BUS_I = {dup[0]}{more}: "
+                           f"{', '.join(str(r + 1) for r in rows)}: duplicate bus number BUS_I = {dup[0]}{more}: "
                            f"expected a unique number per bus")
     keep_bus = case.bus[:, mp.BUS_TYPE] != mp.NONE
     return keep_bus, bus_ids_all[keep_bus]
