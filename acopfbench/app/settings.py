@@ -13,6 +13,8 @@ names) and ``grid`` (an experiment's jobs).
 
 from __future__ import annotations
 
+import functools
+
 from omegaconf import DictConfig, OmegaConf
 
 from acopfbench.core.checks import nearest
@@ -22,9 +24,10 @@ from acopfbench.core.errors import ConfigError
 FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra")
 
 
-def schema_keys(schema) -> list[str]:
+@functools.lru_cache(maxsize=None)
+def schema_keys(schema) -> tuple[str, ...]:
     """Every dotted key of the structured ``schema`` (a dataclass), mappings of free keys excluded."""
-    return sorted(_keys(OmegaConf.structured(schema), ""))
+    return tuple(sorted(_keys(OmegaConf.structured(schema), "")))
 
 
 def _keys(node, prefix: str) -> set[str]:

@@ -87,29 +87,34 @@ class Manifest:
         except (ValueError, KeyError, TypeError) as exc:
             return {}, f"not a valid manifest ({type(exc).__name__}: {exc})"
 
-    def _stamps(self):
-        """(manifest.json's (mtime, size, inode) or None, the journal's (inode, size))."""
+    def _manifest_stamp(self):
+        """manifest.json's (mtime, size, inode), or None where it is absent."""
         try:
             st = os.stat(self._paths[MANIFEST])
-            m = (st.st_mtime_ns, st.st_size, st.st_ino)
         except FileNotFoundError:
-            m = None
+            return None
+        return st.st_mtime_ns, st.st_size, st.st_ino
+
+    def _journal_stamp(self) -> tuple:
+        """The journal's (inode, size); (None, 0) where it is absent."""
         try:
             st = os.stat(self._paths[JOURNAL])
-            j = (st.st_ino, st.st_size)
         except FileNotFoundError:
-            j = (None, 0)
-        return m, j
+            return None, 0
+        return st.st_ino, st.st_size
 
     def entries(self) -> dict:
         """name -> {"sha256", "bytes"}: manifest.json's entries (none when it is damaged) updated
         with the journal's; only the journal's new lines are read when manifest.json is unchanged."""
-        m, (j_ino, j_size) = self._stamps()
+        m = self._manifest_stamp()
+        j_ino, j_size = self._journal_stamp()
         st = self._state
         if st is not None and st[0] == m and st[1] == j_ino and st[2] <= j_size:
+            if st[2] == j_size:
+                return st[3]
             files = st[3]  # updated in place: read-only to callers, discarded when a full read follows
-            offset = self._read_journal(files, st[2]) if st[2] < j_size else st[2]
-            if self._stamps()[0] == m:  # not compacted meanwhile (it replaces manifest.json first)
+            offset = self._read_journal(files, st[2])
+            if self._manifest_stamp() == m:  # not compacted meanwhile (it replaces manifest.json first)
                 self._state = (m, j_ino, offset, files)
                 return files
         with self._lock(exclusive=False):
@@ -117,7 +122,7 @@ class Manifest:
 
     def _load(self) -> dict:
         """Read manifest.json and the whole journal (the caller holds the lock)."""
-        m, (j_ino, _) = self._stamps()
+        m, (j_ino, _) = self._manifest_stamp(), self._journal_stamp()
         files, why = self.read_file()
         if why and not self._damaged_reported:
             log.warning("%s is damaged (%s): no file of this dataset can be verified against it",
@@ -129,11 +134,19 @@ class Manifest:
     def _read_journal(self, files: dict, offset: int) -> int:
         """Apply the complete journal lines from byte ``offset`` to ``files``; the offset after them."""
         try:
-            with open(self._paths[JOURNAL], "rb") as f:
-                f.seek(offset)
-                data = f.read()
+            fd = os.open(self._paths[JOURNAL], os.O_RDONLY)
         except FileNotFoundError:
             return offset
+        try:
+            chunks = []
+            while True:
+                chunk = os.pread(fd, 1 << 20, offset + sum(len(c) for c in chunks))
+                if not chunk:
+                    break
+                chunks.append(chunk)
+        finally:
+            os.close(fd)
+        data = b"".join(chunks)
         end = data.rfind(b"\n") + 1  # a line being written is read next time
         for raw in data[:end].splitlines():
             parsed = _parse_line(raw)
@@ -165,12 +178,16 @@ class Manifest:
     def record(self, name: str, entry: dict) -> None:
         """Add one file's entry: one journal line appended under the lock (folded into
         manifest.json when the journal has outgrown it)."""
+        line = _line(name, entry)
         with self._lock():
-            with open(self._paths[JOURNAL], "ab") as f:
-                f.write(_line(name, entry))
-                j_size = f.tell()
+            fd = os.open(self._paths[JOURNAL], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+            try:
+                os.write(fd, line)  # one write of one line
+                j_size = os.fstat(fd).st_size
+            finally:
+                os.close(fd)
             if j_size > COMPACT_MIN_BYTES:
-                m = self._stamps()[0]
+                m = self._manifest_stamp()
                 if j_size > (m[1] if m else 0):
                     self._compact_locked()
 
@@ -184,7 +201,7 @@ class Manifest:
         doc = {"format": MANIFEST_FORMAT, "files": dict(sorted(files.items())), "digest": entries_digest(files)}
         tmp = self.root / f"{MANIFEST}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
         try:
-            tmp.write_text(json.dumps(doc, indent=1, sort_keys=True))
+            tmp.write_text(json.dumps(doc, sort_keys=True))  # no indent: CPython's fast encoder
             os.replace(tmp, self.root / MANIFEST)
         finally:
             tmp.unlink(missing_ok=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import io
 import os
 import re
 import sys
@@ -28,24 +29,26 @@ KEY = "solver.ipopt"
 
 @contextlib.contextmanager
 def _captured_output():
-    """Capture what C code writes to file descriptors 1 and 2 (IPOPT prints there); yields a
-    callable that returns the captured text."""
+    """Capture what IPOPT prints: CasADi sends it to Python's ``sys.stdout`` (where CasADi's output
+    is redirected) or the C-level file descriptors 1 and 2; yields a callable that returns the text."""
     sys.stdout.flush()
     sys.stderr.flush()
     saved = os.dup(1), os.dup(2)
+    py = io.StringIO()
     with tempfile.TemporaryFile(mode="w+b") as tmp:
         os.dup2(tmp.fileno(), 1)
         os.dup2(tmp.fileno(), 2)
         text: list[str] = []
         try:
-            yield lambda: "".join(text)
+            with contextlib.redirect_stdout(py), contextlib.redirect_stderr(py):
+                yield lambda: "".join(text)
         finally:
             os.dup2(saved[0], 1)
             os.dup2(saved[1], 2)
             os.close(saved[0])
             os.close(saved[1])
             tmp.seek(0)
-            text.append(tmp.read().decode("utf-8", "replace"))
+            text.append(tmp.read().decode("utf-8", "replace") + py.getvalue())
 
 
 def _try(options: dict, print_level: int = 0) -> tuple[str, str]:
