@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
 from acopfbench.tracking import tracker as tracking
 from acopfbench.tracking.tracker import PARENT_FILE, Tracker
@@ -303,14 +304,20 @@ def test_four_job_sweep_duration(four_job_sweep):
     assert seconds < 120, f"the 4-job sweep took {seconds:.0f} s"
 
 
-def test_sweep_with_a_failing_job_goes_on(tmp_path_factory, tmp_path):
+def test_sweep_with_a_failing_job_goes_on_and_reports_it(tmp_path_factory, tmp_path):
+    """The failed job does not stop the sweep; the sweep then exits 1, its parent run is FAILED and
+    tagged with the count, and summary.csv says which job failed (issue 18)."""
     sweep = tmp_path / "sweep"
     uri = sqlite_uri(tmp_path / "mlflow.db")
     out = cli(["-m", "acopfbench", "-m", "case=22,nope", "data.n_samples=40", "data.certificate=false",
                "model.max_epochs=3", f"hydra.sweep.dir={sweep}", f"data.cache_dir={shared_cache(tmp_path_factory)}",
                f"tracking.uri={uri}"], cwd=tmp_path)
-    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.returncode == 1, out.stderr[-3000:]
     assert "FAILED" in out.stderr and "unknown case 'nope'" in out.stderr
+    assert out.stderr.strip().splitlines()[-1] == (
+        f"acopfbench: 1 of 2 jobs of the sweep did not finish (1 FAILED, 0 KILLED; {sweep / tracking.SUMMARY_FILE})")
+    summary = pd.read_csv(sweep / tracking.SUMMARY_FILE)
+    assert dict(zip(summary.case, summary.status)) == {"22": "FINISHED", "nope": "FAILED"}
     _, runs = all_runs(uri)
     parent = next(r for r in runs if r.data.tags.get("acopfbench.kind") == "sweep")
     jobs = {r.data.params["case"]: r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id}
@@ -318,12 +325,40 @@ def test_sweep_with_a_failing_job_goes_on(tmp_path_factory, tmp_path):
     assert jobs["22"].info.status == "FINISHED"
     assert jobs["nope"].info.status == "FAILED"
     assert "UnknownCaseError" in jobs["nope"].data.tags["error"]
-    assert parent.info.status == "FINISHED"
+    assert parent.info.status == "FAILED" and parent.data.tags["acopfbench.jobs_failed"] == "1"
     assert parent.data.metrics["jobs"] == 2 and parent.data.metrics["jobs_failed"] == 1
     failed_dir = Path(jobs["nope"].data.tags["run_dir"])
     assert "UnknownCaseError" in (failed_dir / "error.txt").read_text()
     assert not (failed_dir / "metrics.json").exists()
     assert (Path(jobs["22"].data.tags["run_dir"]) / "metrics.json").exists()
+
+
+def _fake_job(sweep: Path, job: str, marker: str | None, case: str = "22") -> None:
+    """A job directory as a sweep leaves it: its saved config and the file that says how it ended."""
+    d = sweep / job
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "config.yaml").write_text(f"case: '{case}'\nmethod: {{name: flat}}\nlocal_frac: 0.0\nseed: 0\n")
+    if marker == "metrics.json":
+        (d / marker).write_text(json.dumps({"cost_ratio_mean": 1.0}))
+    elif marker:
+        (d / marker).write_text("x")
+
+
+def test_an_ended_sweep_lists_no_job_as_running_and_reports_its_failures(tmp_path, capsys):
+    """In-process, no MLflow: at the end of a sweep a job that left no result is FAILED (KILLED after a
+    signal), never RUNNING, and the outcome the entry point exits on counts it."""
+    from acopfbench.tracking.sweep_parent import SweepCallback, close_open_sweep, last_sweep, sweep_summary
+    sweep = tmp_path / "sweep"
+    for job, marker in (("0", "metrics.json"), ("1", "error.txt"), ("2", "interrupted.txt"), ("3", None)):
+        _fake_job(sweep, job, marker)
+    assert list(sweep_summary(sweep).status) == ["FINISHED", "FAILED", "KILLED", "RUNNING"]  # while it runs
+    config = OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "tracking": {"enabled": False}})
+    SweepCallback().on_multirun_end(config)
+    assert list(pd.read_csv(sweep / tracking.SUMMARY_FILE).status) == ["FINISHED", "FAILED", "KILLED", "FAILED"]
+    outcome = last_sweep()
+    assert (outcome.jobs, outcome.failed, outcome.killed, outcome.unfinished) == (4, 2, 1, 3)
+    assert "3 of 4 jobs of the sweep did not finish" in outcome.describe()
+    close_open_sweep("KILLED")  # nothing open: a no-op
 
 
 def test_single_run_failure_exits_nonzero(tmp_path_factory, tmp_path):

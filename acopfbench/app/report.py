@@ -21,16 +21,21 @@ def main() -> None:
 
     @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="report")
     def _main(cfg: DictConfig):
-        from acopfbench.app.cli import job_started
+        from acopfbench.app.cli import EXIT_INPUT_ERROR, job_started, one_line
         from acopfbench.app.schema import ReportConfig
         from acopfbench.app.settings import check_known_keys
+        from acopfbench.core.errors import InputError
         from acopfbench.reporting.intervals import check_report_settings
         job_started()
-        check_known_keys(cfg, ReportConfig)
         r = cfg.report
-        check_report_settings(n_boot=r.n_boot, level=r.level, boot_seed=r.boot_seed)
-        res = generate(cfg.tracking.uri, r.experiment, r.out_dir, r.sweep, n_boot=int(r.n_boot),
-                       level=float(r.level), boot_seed=int(r.boot_seed))
+        try:
+            check_known_keys(cfg, ReportConfig)
+            check_report_settings(n_boot=r.n_boot, level=r.level, boot_seed=r.boot_seed)
+            res = generate(cfg.tracking.uri, r.experiment, r.out_dir, r.sweep, n_boot=int(r.n_boot),
+                           level=float(r.level), boot_seed=int(r.boot_seed))
+        except InputError as exc:  # one line, and Hydra adds no "Error executing job"
+            print(f"acopfbench-report: error: {one_line(exc)}", file=sys.stderr)
+            raise SystemExit(EXIT_INPUT_ERROR) from None
         seeds = ", ".join(f"{n} with {k} seed{'s' * (k > 1)}" for k, n in sorted(res["seeds_per_point"].items()))
         print(f"[acopfbench.report] {res['runs']} runs, {res['points']} points ({seeds or 'none'}) -> "
               f"{res['report']} ({len(res['figures'])} figures)")

@@ -10,8 +10,16 @@ from acopfbench.core.errors import ReportError
 
 def open_experiment(uri: str, experiment: str, hint: str):
     """``(client, experiment_id)`` of ``experiment`` at ``uri``; :class:`ReportError` (with ``hint``,
-    the command that makes runs) when there is none."""
+    the command that makes runs) when there is none; a sqlite store that does not exist is
+    refused as such, not created."""
+    import logging
+    from pathlib import Path
+
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
+        raise ReportError(f"no MLflow store at {uri} (no such file); {hint}")
     from mlflow.tracking import MlflowClient
+    logging.getLogger("alembic").setLevel(logging.WARNING)  # a store's migration messages are no report's news
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
     client = MlflowClient(tracking_uri=uri)
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
