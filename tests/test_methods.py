@@ -309,3 +309,24 @@ def test_method_runs_with_finite_metrics(cache_dir, tmp_path_factory, method, ex
         assert "rounds" in df and (df["rounds"] >= 1).all()
     if method == "lagrangian_relabel":
         assert m["train_n_relabelled"] >= 0.9 * m["n_train"]
+
+
+def test_relabel_with_too_few_relabelled_loads_is_a_dataset_error():
+    from acopfbench.core.errors import DatasetError
+    from acopfbench.learning.methods.lagrangian_relabel import _require_relabelled
+    _require_relabelled(2, 27, 0, {})
+    with pytest.raises(DatasetError, match=r"on 0 of the 27 training loads .*Infeasible_Problem_Detected: 27"):
+        _require_relabelled(0, 27, 0, {"Infeasible_Problem_Detected": 27})
+
+
+@pytest.mark.slow
+def test_relabel_on_wb2_at_local_frac_1_is_an_input_error(tmp_path):
+    """Issue 18's probe: WB2 (its local optimum vanishes above a load factor of about 1.0035),
+    every training label local: Algorithm 1 relabels none of them, which is a DatasetError (exit 2
+    in the commands), not numpy's ValueError from fitting an empty training set."""
+    from acopfbench.core.errors import DatasetError
+    from tests.conftest import shared_case
+    cfg = make_cfg(tmp_path / "cache", f"case={shared_case('bukhsh/WB2.m')}", "method=lagrangian_relabel",
+                   "local_frac=1.0", n_samples=60, epochs=5)
+    with pytest.raises(DatasetError, match="method=lagrangian_relabel: Algorithm 1 reached an ACOPF solution on"):
+        run(cfg, tmp_path / "run", progress=False)

@@ -40,12 +40,14 @@ class LagrangianRelabel(Method):
         alg1.curve_prefix = "alg1_"
         info1 = alg1.fit(train)
         pred = alg1.predict(train)
-        xs, lgs, lxs, keep, costs, labels = [], [], [], [], [], []
+        xs, lgs, lxs, keep, costs, labels, failed = [], [], [], [], [], [], {}
         steps = Progress(len(train), desc="relabel training loads with Algorithm 1", unit="load")
         for i, (st, r) in enumerate(steps.iterate(zip(pred.starts, train.itertuples()))):
             if st is None:
                 continue
             res = nlp.solve(r.pd, r.qd, start=st, options=self.ctx.ipopt_options)
+            if not res.success:
+                failed[res.status] = failed.get(res.status, 0) + 1
             if res.success:
                 xs.append(res.x)
                 lgs.append(res.lam_g)
@@ -53,7 +55,7 @@ class LagrangianRelabel(Method):
                 keep.append(i)
                 costs.append(res.objective)
                 labels.append(r.objective)
-        _require_relabelled(len(keep), len(train), sum(st is None for st in pred.starts))
+        _require_relabelled(len(keep), len(train), sum(st is None for st in pred.starts), failed)
         keep = np.array(keep, dtype=int)
         x = loads_matrix(train)[keep]
         self.dual = bool(self.params.get("dual", False))
@@ -100,11 +102,13 @@ class LagrangianRelabel(Method):
 MIN_RELABELLED = 2
 
 
-def _require_relabelled(n_kept: int, n_train: int, n_unusable: int) -> None:
-    """Refuse to train on fewer than :data:`MIN_RELABELLED` loads that Algorithm 1 relabelled."""
+def _require_relabelled(n_kept: int, n_train: int, n_unusable: int, failed: dict[str, int]) -> None:
+    """Refuse to train on fewer than :data:`MIN_RELABELLED` loads that Algorithm 1 relabelled
+    (``failed``: IPOPT status -> count of the solves that failed)."""
     if n_kept < MIN_RELABELLED:
+        statuses = ", ".join(f"{k}: {v}" for k, v in sorted(failed.items(), key=lambda kv: -kv[1])) or "none"
         raise DatasetError(
             f"method=lagrangian_relabel: Algorithm 1 reached an ACOPF solution on {n_kept} of the {n_train} "
-            f"training loads ({n_unusable} predicted starts unusable, {n_train - n_kept - n_unusable} solves "
-            f"failed), too few to train on (at least {MIN_RELABELLED}); expected a training set Algorithm 1 can "
-            f"relabel: more loads (data.n_samples), a lower local_frac, or another method.variant")
+            f"training loads ({n_unusable} predicted starts unusable; failed solves: {statuses}), too few to "
+            f"train on (at least {MIN_RELABELLED}); expected a training set Algorithm 1 can relabel: more loads "
+            f"(data.n_samples), a lower local_frac, or another method.variant")
