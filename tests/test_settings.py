@@ -147,3 +147,16 @@ def test_run_refuses_before_reading_the_network(tmp_path, monkeypatch):
 def test_json_output_is_strict_json():
     text = to_json({"status": "Infeasible", "objective": math.nan, "gap": math.inf, "xs": (1.0, -math.inf)})
     assert text == '{"status": "Infeasible", "objective": null, "gap": null, "xs": [1.0, null]}'
+
+
+def test_method_settings_list_every_method_and_its_choices():
+    """The torch-free list of each method's settings (acopfbench/learning/method_params.py) names every
+    registered method, and its lists of choices are the methods' own."""
+    from acopfbench.learning.method_params import PARAMS, REGRESSION_PD_PRESETS, VARIANTS
+    from acopfbench.learning.methods import METHODS
+    from acopfbench.learning.methods.baker2020 import OUTPUT_MAPS
+    from acopfbench.learning.methods.regression_pd import START_PRESETS
+    from acopfbench.opf.lagrangian import VARIANTS as LAGRANGIAN_VARIANTS
+    assert set(PARAMS) == set(METHODS)
+    assert VARIANTS == tuple(LAGRANGIAN_VARIANTS) and REGRESSION_PD_PRESETS == tuple(START_PRESETS)
+    assert OUTPUT_MAPS == ("labels", "bounds")

@@ -2,7 +2,8 @@
 acopfbench ...``).
 
 Composes ``conf/config.yaml`` against the structured schema (a wrong key or value fails here,
-before any solve), runs :func:`acopfbench.bench.experiment.run_job` in the Hydra run directory, and tracks
+before any solve; every key and value is then checked, :mod:`acopfbench.app.settings`: a single
+run refuses a bad one before anything is tracked or loaded, a sweep's job ends FAILED), runs :func:`acopfbench.bench.experiment.run_job` in the Hydra run directory, and tracks
 the run in MLflow (:func:`acopfbench.bench.tracked_job.tracked_run`: how a run ends, FINISHED, FAILED or KILLED),
 its metrics sent as they are produced.  The run's story goes to Python logging (Hydra's job log
 ``<run dir>/acopfbench.log`` and the console).
@@ -13,7 +14,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, job_started, run_entry
+from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, job_started, one_line, run_entry
 from acopfbench.app.schema import RunConfig, register
 from acopfbench.core.errors import InputError
 
@@ -52,24 +53,31 @@ def _first_point(cfg) -> list[str]:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
     """Compose (Hydra), run (:func:`acopfbench.bench.experiment.run_job`), track (:func:`acopfbench.bench.tracked_job.tracked_run`)."""
+    import sys
     from pathlib import Path
 
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
-    from acopfbench.app.settings import check_known_keys
-    from acopfbench.bench.experiment import run_job
-    from acopfbench.bench.tracked_job import tracked_run
+    from acopfbench.app.settings import check_run_config
 
     job_started()
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
 
-    def check() -> None:  # the values themselves: run_job's first step, before the case is read
-        check_known_keys(cfg, RunConfig)
+    def check() -> None:  # every key and value, before the network is read or a dataset built
+        check_run_config(cfg)
         _check_grid_run(cfg, list(hc.overrides.task), multirun)
 
+    if not multirun:  # a single run: refused before MLflow, torch or the network is loaded
+        try:
+            check()
+        except InputError as exc:
+            print(f"acopfbench: error: {one_line(exc)}", file=sys.stderr)
+            raise SystemExit(EXIT_INPUT_ERROR) from None  # Hydra adds nothing to a SystemExit
+    from acopfbench.bench.experiment import run_job
+    from acopfbench.bench.tracked_job import tracked_run
     try:
         metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
                               check=check)

@@ -69,7 +69,7 @@ def check_run_values(cfg) -> None:
     ``model.seed`` is the run's ``seed``), the ``method`` group (its name, the settings it reads and
     their values: :func:`acopfbench.learning.methods.check_method`) and the IPOPT options
     ``solver.ipopt`` (set on IPOPT itself: :func:`acopfbench.opf.ipopt_options.check_ipopt_options`)."""
-    from acopfbench.learning.methods import check_method
+    from acopfbench.learning.method_params import check_method
     from acopfbench.learning.train_config import check_train_config
     from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS
     from acopfbench.opf.ipopt_options import check_ipopt_options

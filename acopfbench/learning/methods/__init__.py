@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from acopfbench.core.checks import nearest_hint
-from acopfbench.core.errors import ConfigError
+from acopfbench.learning.method_params import UnknownMethodError, check_method, method_checks
 from acopfbench.learning.methods.baker2020 import Baker2020
 from acopfbench.learning.methods.base import Context, InstanceRecord, Method, Prediction
 from acopfbench.learning.methods.lagrangian import LagrangianMethod
@@ -27,21 +26,9 @@ METHODS: dict[str, type[Method]] = {
 }
 
 
-class UnknownMethodError(ConfigError):
-    pass
-
-
 def get_method(name: str) -> type[Method]:
-    if name not in METHODS:
-        raise UnknownMethodError(f"method.name={name!r}: unknown method; valid: {', '.join(sorted(METHODS))}"
-                                 f"{nearest_hint(str(name), METHODS)}")
+    method_checks(name)  # UnknownMethodError naming the valid ones
     return METHODS[name]
-
-
-def check_method(params) -> None:
-    """Refuse, before any work, a ``method`` group no method can run: an unknown ``method.name``, a
-    setting the method does not read, or a bad value (:meth:`Method.check_params`)."""
-    get_method(params.get("name")).check_params(params)
 
 
 __all__ = ["METHODS", "Context", "InstanceRecord", "Method", "Prediction", "get_method", "check_method", "UnknownMethodError"]

@@ -27,9 +27,6 @@ import time
 import numpy as np
 import pandas as pd
 
-from functools import partial
-
-from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.learning.models import MLPRegressor
@@ -60,7 +57,6 @@ def output_interval(y: np.ndarray, lo: np.ndarray, hi: np.ndarray, output_map: s
 
 class Baker2020(Method):
     name = "baker2020"
-    params_checks = {"output_map": partial(checks.choice, options=OUTPUT_MAPS)}
     kind = "power_flow"  # its final step: an AC power flow from the predicted set-points, no ACOPF
 
     def __init__(self, params: dict, ctx):

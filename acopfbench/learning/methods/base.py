@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from acopfbench.core.errors import ConfigError
+from acopfbench.learning.method_params import check_params
 from acopfbench.opf.acopf import ACOPF, SolveResult, Start, StartError, default_start, flat_start, primal_start, random_start
 from acopfbench.opf.start import BASELINE_KINDS
 from acopfbench.learning.train_config import TrainConfig
@@ -145,21 +145,12 @@ class Method:
     name = "method"
     kind = "acopf"  # the final step: which metrics describe the method (acopfbench.bench.metrics.KINDS)
     curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
-    #: the ``method.*`` settings the method reads, each with its check ``(key, value) -> None``
-    #: (:mod:`acopfbench.core.checks`); :meth:`check_params` refuses any other
-    params_checks: dict = {}
 
     @classmethod
     def check_params(cls, params: Mapping, key: str = "method") -> None:
-        """Refuse, before any work, a ``method.*`` setting this method does not read or a value its
-        check refuses (:class:`ConfigError` naming the key); unset (None) settings are skipped."""
-        for k, v in params.items():
-            if k == "name" or v is None:
-                continue
-            if k not in cls.params_checks:
-                known = ", ".join(sorted(cls.params_checks)) or "none"
-                raise ConfigError(f"{key}.{k}={v!r}: not a setting of method={cls.name} (its settings: {known})")
-            cls.params_checks[k](f"{key}.{k}", v)
+        """Refuse a ``method.*`` setting this method does not read, or a bad value
+        (:data:`acopfbench.learning.method_params.PARAMS`, the one list of each method's settings)."""
+        check_params(cls.name, params, key)
 
     def __init__(self, params: dict, ctx: Context):
         self.params = dict(params or {})

@@ -8,13 +8,9 @@ import time
 import numpy as np
 import pandas as pd
 
-from functools import partial
-
-from acopfbench.core import checks
 from acopfbench.opf.acopf import default_start, flat_start, primal_start, warm_start
 from acopfbench.learning.models import MLPRegressor
 from acopfbench.core.tolerances import IMPROVEMENT_RTOL
-from acopfbench.learning.methods.lagrangian import LagrangianMethod
 from acopfbench.learning.methods.base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
 
 
@@ -91,7 +87,6 @@ class OracleStart(Method):
     an oracle is free by definition)."""
 
     name = "oracle"
-    params_checks = {"dual": checks.boolean}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         from acopfbench.opf.acopf import NEAR_START_OPTIONS
@@ -117,8 +112,6 @@ class IterativeMethod(Method):
     Its time and iterations are the sums over all solves (ACOPF and Lagrangian)."""
 
     name = "iterative"
-    params_checks = {**LagrangianMethod.params_checks, "max_rounds": partial(checks.integer, lo=1),
-                     "rtol": partial(checks.number, lo=0, lo_open=True)}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         return Prediction(starts=[None] * len(test), inference_time_s=0.0)

@@ -14,17 +14,12 @@ import time
 import numpy as np
 import pandas as pd
 
-from functools import partial
-
-from acopfbench.core import checks
 from acopfbench.learning.models import MLPRegressor
-from acopfbench.opf.lagrangian import VARIANTS
 from acopfbench.learning.methods.base import Method, Prediction, col, loads_matrix
 
 
 class LagrangianMethod(Method):
     name = "lagrangian"
-    params_checks = {"variant": partial(checks.choice, options=tuple(VARIANTS))}
 
     def fit(self, train: pd.DataFrame) -> dict:
         v = self.params.get("variant", "faithful")

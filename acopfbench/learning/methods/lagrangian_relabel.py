@@ -17,9 +17,6 @@ import time
 import numpy as np
 import pandas as pd
 
-from functools import partial
-
-from acopfbench.core import checks
 from acopfbench.core.errors import DatasetError
 from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.learning.models import MLPRegressor
@@ -31,8 +28,6 @@ from acopfbench.learning.methods.lagrangian import LagrangianMethod
 
 class LagrangianRelabel(Method):
     name = "lagrangian_relabel"
-    params_checks = {**LagrangianMethod.params_checks, "dual": checks.boolean,
-                     "start_options": partial(checks.choice, options=("near", "warm", "default"))}
 
     def fit(self, train: pd.DataFrame) -> dict:
         nlp = self.ctx.acopf

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import pandas as pd
 
-from acopfbench.core import checks
 from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.data.state import stack_state
 from acopfbench.learning.methods.base import Method, Prediction
@@ -20,7 +19,6 @@ from acopfbench.learning.methods.base import Method, Prediction
 
 class LabelOracle(Method):
     name = "oracle_label"
-    params_checks = {"dual": checks.boolean}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         nlp = self.ctx.acopf

@@ -25,9 +25,6 @@ import time
 import numpy as np
 import pandas as pd
 
-from functools import partial
-
-from acopfbench.core import checks
 from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.data.state import stack_state
 from acopfbench.core.errors import ConfigError
@@ -98,10 +95,6 @@ class RegressionPD(Method):
     """Load -> full primal point and multipliers (see the module's docstring)."""
 
     name = "regression_pd"
-    params_checks = {"dual": checks.boolean, "regressor": partial(checks.choice, options=("ridge", "mlp")),
-                     "alpha": partial(checks.number, lo=0, lo_open=True),
-                     "n_components": partial(checks.integer, lo=1),
-                     "start_options": partial(checks.choice, options=tuple(START_PRESETS))}
 
     def _settings(self) -> tuple[str, bool, str]:
         reg = self.params.get("regressor", "ridge")
