@@ -2,7 +2,8 @@
 acopfbench ...``).
 
 Composes ``conf/config.yaml`` against the structured schema (a wrong key or value fails here,
-before any solve), runs :func:`acopfbench.bench.experiment.run_job` in the Hydra run directory, and tracks
+before any solve; every key and value is then checked, :mod:`acopfbench.app.settings`: a single
+run refuses a bad one before anything is tracked or loaded, a sweep's job ends FAILED), runs :func:`acopfbench.bench.experiment.run_job` in the Hydra run directory, and tracks
 the run in MLflow (:func:`acopfbench.bench.tracked_job.tracked_run`: how a run ends, FINISHED, FAILED or KILLED),
 its metrics sent as they are produced.  The run's story goes to Python logging (Hydra's job log
 ``<run dir>/acopfbench.log`` and the console).
@@ -13,8 +14,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, run_entry
-from acopfbench.app.schema import register
+from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, job_started, one_line, run_entry
+from acopfbench.app.schema import RunConfig, register
 from acopfbench.core.errors import InputError
 
 register()
@@ -52,20 +53,34 @@ def _first_point(cfg) -> list[str]:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
     """Compose (Hydra), run (:func:`acopfbench.bench.experiment.run_job`), track (:func:`acopfbench.bench.tracked_job.tracked_run`)."""
+    import sys
     from pathlib import Path
 
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
-    from acopfbench.bench.experiment import run_job
-    from acopfbench.bench.tracked_job import tracked_run
+    from acopfbench.app.settings import check_run_config
 
+    job_started()
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     multirun = hc.mode == RunMode.MULTIRUN
+
+    def check() -> None:  # every key and value, before the network is read or a dataset built
+        check_run_config(cfg)
+        _check_grid_run(cfg, list(hc.overrides.task), multirun)
+
+    if not multirun:  # a single run: refused before MLflow, torch or the network is loaded
+        try:
+            check()
+        except InputError as exc:
+            print(f"acopfbench: error: {one_line(exc)}", file=sys.stderr)
+            raise SystemExit(EXIT_INPUT_ERROR) from None  # Hydra adds nothing to a SystemExit
+    from acopfbench.bench.experiment import run_job
+    from acopfbench.bench.tracked_job import tracked_run
     try:
         metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
-                              check=lambda: _check_grid_run(cfg, list(hc.overrides.task), multirun))
+                              check=check)
     except InputError:
         raise SystemExit(EXIT_INPUT_ERROR) from None  # tracked_run printed the one line
 
@@ -73,8 +88,20 @@ def main(cfg: DictConfig):
 
 
 def cli() -> None:
-    """The ``acopfbench`` console script."""
-    run_entry(main, "acopfbench")
+    """The ``acopfbench`` console script; a multirun with a job that did not finish exits with
+    status 1 after its summary (:data:`EXIT_SWEEP_FAILED`)."""
+    import sys
+
+    from acopfbench.tracking.sweep_parent import last_sweep
+    run_entry(main, "acopfbench", RunConfig)
+    outcome = last_sweep()
+    if outcome is not None and outcome.unfinished:
+        print(f"acopfbench: {outcome.describe()}", file=sys.stderr)
+        raise SystemExit(EXIT_SWEEP_FAILED)
+
+
+#: The exit status of a multirun in which some job failed or was killed.
+EXIT_SWEEP_FAILED = 1
 
 
 if __name__ == "__main__":

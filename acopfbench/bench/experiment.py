@@ -20,8 +20,8 @@ import pandas as pd
 from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from acopfbench.grid.cases import load_case
+from acopfbench.bench.settings import check_run_settings, check_run_values
 from acopfbench.grid.modify import apply_modifications
-from acopfbench.bench.settings import check_run_settings
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.data.dataset import DatasetSpec, build_dataset
 from acopfbench.data.trainset import training_set
@@ -104,7 +104,8 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    check_run_settings(cfg)  # before the case is read or any dataset is built
+    check_run_settings(cfg)  # every value, before the case is read or any dataset is built
+    check_run_values(cfg)
     net = apply_modifications(load_case(cfg.case), cfg.get("modify"))
     log.info("network %s: %d buses, %d generators, %d branches%s", net.name, net.n_bus, net.n_gen, net.n_branch,
              f"; modifications {net.modifications}" if net.modifications else "")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from acopfbench.learning.method_params import UnknownMethodError, check_method, method_checks
 from acopfbench.learning.methods.baker2020 import Baker2020
 from acopfbench.learning.methods.base import Context, InstanceRecord, Method, Prediction
 from acopfbench.learning.methods.lagrangian import LagrangianMethod
@@ -25,14 +26,9 @@ METHODS: dict[str, type[Method]] = {
 }
 
 
-class UnknownMethodError(ValueError):
-    pass
-
-
 def get_method(name: str) -> type[Method]:
-    if name not in METHODS:
-        raise UnknownMethodError(f"unknown method {name!r}; valid: {', '.join(sorted(METHODS))}")
+    method_checks(name)  # UnknownMethodError naming the valid ones
     return METHODS[name]
 
 
-__all__ = ["METHODS", "Context", "InstanceRecord", "Method", "Prediction", "get_method", "UnknownMethodError"]
+__all__ = ["METHODS", "Context", "InstanceRecord", "Method", "Prediction", "get_method", "check_method", "UnknownMethodError"]

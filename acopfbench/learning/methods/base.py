@@ -21,11 +21,13 @@ A method is built with its parameters and the run's :class:`Context`, then
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
+from acopfbench.learning.method_params import check_params
 from acopfbench.opf.acopf import ACOPF, SolveResult, Start, StartError, default_start, flat_start, primal_start, random_start
 from acopfbench.opf.start import BASELINE_KINDS
 from acopfbench.learning.train_config import TrainConfig
@@ -143,6 +145,12 @@ class Method:
     name = "method"
     kind = "acopf"  # the final step: which metrics describe the method (acopfbench.bench.metrics.KINDS)
     curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
+
+    @classmethod
+    def check_params(cls, params: Mapping, key: str = "method") -> None:
+        """Refuse a ``method.*`` setting this method does not read, or a bad value
+        (:data:`acopfbench.learning.method_params.PARAMS`, the one list of each method's settings)."""
+        check_params(cls.name, params, key)
 
     def __init__(self, params: dict, ctx: Context):
         self.params = dict(params or {})
