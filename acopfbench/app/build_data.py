@@ -47,7 +47,6 @@ def main() -> None:
 
 def _build(cfg, net) -> int:
     """Build (or read) the run's dataset of ``net`` and print its summary as JSON."""
-    import json
 
     from acopfbench.bench.experiment import get_dataset
     from acopfbench.core.jsonout import to_json
