@@ -11,4 +11,5 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     'progress': ['Progress', 'Interrupted', 'emit_metrics', 'stage'],
     'threads': ['one_thread_per_process', 'one_thread_env'],
     'confpath': ['config_path'],
+    'versions': ['package_versions', 'ipopt_version', 'dataset_software'],
 })

@@ -329,7 +329,9 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
     for path, why in state.failed:
         log.warning("%s fails verification (%s): not used, rebuilding it", path, why)
     if not state.meta_ok:
-        store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
+        from acopfbench.core.versions import dataset_software
+        store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                       "software": dataset_software()})  # not in the key: provenance only
     branches = _branches(spec, store, state.branches_ok, progress, need_local)
     log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(state.todo), n_shards, root)
     if state.todo:

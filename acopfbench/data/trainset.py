@@ -110,6 +110,33 @@ def _fit_local_share(train_ids: np.ndarray, has_local: np.ndarray, local_frac: f
     return train_ids[keep], int(round(local_frac * m))
 
 
+def draw_split(samples: pd.DataFrame, seed: int, test_frac: float, case: str = "?"):
+    """The split every training set of a dataset shares: ``(test_ids, train_ids, dropped, rng)``.
+
+    The samples with a global label (``global_branch >= 0``, in table order) are permuted by
+    ``numpy.random.default_rng(seed)``; the first ``round(test_frac * n)`` of the permutation are
+    the test samples, the rest the training samples, both in permutation order.  ``dropped``
+    counts the samples without a global label; ``rng`` is the generator after the permutation
+    (:func:`training_set` draws its local labels from it)."""
+    rng = np.random.default_rng(seed)
+    smp = samples[samples.global_branch >= 0].reset_index(drop=True)
+    dropped = int(len(samples) - len(smp))
+    _, n_test = check_split(len(smp), test_frac, case, dropped)
+    perm = rng.permutation(len(smp))
+    ids = smp["sample"].to_numpy()
+    return ids[perm[:n_test]], ids[perm[n_test:]], dropped, rng
+
+
+def validation_split(n: int, val_frac: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(validation positions, training positions) among ``n`` training rows: the first
+    ``max(1, round(val_frac * n))`` of ``numpy.random.default_rng(seed).permutation(n)`` (none
+    for ``n <= 10``), the rows :meth:`acopfbench.learning.models.MLPRegressor.fit` holds out for
+    early stopping."""
+    perm = np.random.default_rng(seed).permutation(n)
+    n_val = max(1, int(round(val_frac * n))) if n > 10 else 0
+    return perm[:n_val], perm[n_val:]
+
+
 def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_frac: float = 0.1,
                  local_choice: str = "worst") -> TrainingSet:
     """Exactly ``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
@@ -121,13 +148,8 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
     if local_choice not in ("worst", "random"):
         raise ConfigError(f"data.local_choice: local_choice must be 'worst' or 'random', got {local_choice!r}")
     ds.require_global()
-    rng = np.random.default_rng(seed)
-    smp = ds.samples[ds.samples.global_branch >= 0].reset_index(drop=True)
-    dropped = int(len(ds.samples) - len(smp))
-    _, n_test = check_split(len(smp), test_frac, case, dropped)
-    perm = rng.permutation(len(smp))
-    test_ids = smp["sample"].to_numpy()[perm[:n_test]]
-    train_ids = smp["sample"].to_numpy()[perm[n_test:]]
+    test_ids, train_ids, dropped, rng = draw_split(ds.samples, seed, test_frac, case)
+    n_test = len(test_ids)
     sol = ds.solutions
     ok = sol[sol.status == "ok"]
     glob = ok[ok.label == "global"].set_index("sample")

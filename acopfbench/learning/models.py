@@ -25,6 +25,7 @@ from torch import nn
 
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.core.progress import Progress, emit_metrics
+from acopfbench.data.trainset import validation_split
 
 log = logging.getLogger(__name__)
 
@@ -143,16 +144,14 @@ class MLPRegressor:
         self.history = History()
         self._tf = None
         torch.manual_seed(cfg.seed)
-        rng = np.random.default_rng(cfg.seed)
         self.device = resolve_device(cfg.device)
         self.xs = Standardizer(x)
         if cfg.output == "linear":
             self.ys = Standardizer(y)
         xz = self.xs(x).astype(np.float32)
         yz = self._y_to_z(y).astype(np.float32)
-        perm = rng.permutation(len(x))
-        n_val = max(1, int(round(cfg.val_frac * len(x)))) if len(x) > 10 else 0
-        val, tr = perm[:n_val], perm[n_val:]
+        val, tr = validation_split(len(x), cfg.val_frac, cfg.seed)
+        n_val = len(val)
         self.net = mlp(x.shape[1], y.shape[1], cfg.hidden, cfg.activation, cfg.output).to(self.device)
         opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         lossf = nn.MSELoss()

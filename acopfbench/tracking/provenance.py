@@ -4,7 +4,6 @@ params."""
 
 from __future__ import annotations
 
-import functools
 import getpass
 import os
 import platform
@@ -13,7 +12,8 @@ import sys
 from pathlib import Path
 
 from acopfbench import __version__
-from acopfbench.core.threads import THREAD_VARS, one_thread_env
+from acopfbench.core.threads import THREAD_VARS
+from acopfbench.core.versions import ipopt_version  # noqa: F401  (re-exported)
 
 
 def _git(*args: str) -> str | None:
@@ -61,30 +61,6 @@ def source_tags(entry: str = "acopfbench") -> dict:
 def standard_tags(cfg, net_name: str | None = None) -> dict:
     return {**source_tags(), "case": str(cfg.case), "method": str(cfg.method.name),
             "local_frac": str(cfg.local_frac), **({"network": net_name} if net_name else {})}
-
-
-@functools.lru_cache(maxsize=1)
-def ipopt_version() -> dict:
-    """IPOPT's and MUMPS's versions as IPOPT reports them in its banner ("This is Ipopt version
-    3.14.19, running with linear solver MUMPS 5.8.2."), from a one-variable solve in a subprocess."""
-    code = ("import casadi as ca\n"
-            "x = ca.SX.sym('x')\n"
-            "s = ca.nlpsol('s', 'ipopt', {'x': x, 'f': x**2}, {'ipopt.print_level': 5, 'ipopt.sb': 'yes',"
-            " 'print_time': False, 'ipopt.max_iter': 0})\n"
-            "s(x0=1)\n")
-    try:
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                             env=one_thread_env()).stdout
-    except (OSError, subprocess.SubprocessError):
-        return {}
-    import re
-    m = re.search(r"Ipopt version (\S+?),? running with linear solver (\w+) ?([\d.]*)", out)
-    if not m:
-        return {}
-    res = {"ipopt": m.group(1).rstrip(".,")}
-    if m.group(2):
-        res["linear_solver"] = m.group(2) + (f" {m.group(3).rstrip('.')}" if m.group(3) else "")
-    return res
 
 
 def cpu_model() -> str:

@@ -1,0 +1,238 @@
+"""Export a labelled dataset as one self-contained, deterministic folder that needs no acopfbench:
+
+    <dir>/README.md            data card (Hugging Face YAML front matter + schema, provenance, ...)
+    <dir>/croissant.json       MLCommons Croissant 1.0
+    <dir>/dataset.json         the card's provenance and counts as JSON
+    <dir>/SHA256SUMS           every other file's SHA-256 (``sha256sum -c SHA256SUMS``)
+    <dir>/<case>.m             the network exactly as solved (its modifications applied, listed in its header)
+    <dir>/check_labels.py      the label checks, pandas only (:mod:`acopfbench.data.check_labels`)
+    <dir>/samples/<split>-0000k-of-0000N.parquet     one row per sampled load
+    <dir>/solutions/<split>-0000k-of-0000N.parquet   one row per load and branch, Lagrangian targets joined
+    <dir>/branches/nominal-00000-of-00001.parquet    the nominal optima
+
+Splits ``train``, ``validation``, ``test``, ``no_global`` (:mod:`acopfbench.data.export_tables`);
+schema :mod:`acopfbench.data.columns`.  The same cache gives the same bytes: no timestamp of the
+export is written (the creation date is the labels' build), no path of the machine, rows and keys
+in a fixed order.  The folder is written beside ``dir`` and moved into place; an existing ``dir``
+is replaced only when it is an earlier export (it holds ``SHA256SUMS``) or empty.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from acopfbench.core.errors import ConfigError
+from acopfbench.core.tolerances import CERTIFIED_GAP
+from acopfbench.data import check_labels as checks
+from acopfbench.data.card import citation, intro, write_card
+from acopfbench.data.columns import FORMAT_VERSION, TABLES, dimensions, table_columns
+from acopfbench.data.croissant import croissant
+from acopfbench.data.export_tables import (assign_splits, branches_frame, samples_frame, solutions_frame, split_files,
+                                           status_flags, to_arrow)
+
+#: Data licences the card may name: Hugging Face id -> (name, URL).
+LICENSES = {
+    "mit": ("MIT License", "https://spdx.org/licenses/MIT.html"),
+    "cc-by-4.0": ("Creative Commons Attribution 4.0 International", "https://creativecommons.org/licenses/by/4.0/"),
+    "cc-by-sa-4.0": ("Creative Commons Attribution-ShareAlike 4.0 International",
+                     "https://creativecommons.org/licenses/by-sa/4.0/"),
+    "cc0-1.0": ("Creative Commons Zero 1.0 Universal", "https://creativecommons.org/publicdomain/zero/1.0/"),
+    "odc-by": ("Open Data Commons Attribution License 1.0", "https://opendatacommons.org/licenses/by/1-0/"),
+}
+
+#: What acopfbench knows of the bundled networks' terms (the card repeats it; check the source).
+NETWORK_TERMS = {
+    "case22loop": "the file states no licence; it is the authors' public research data, redistributed as in its "
+                  "public source repository: cite Bukhsh et al. (2013)",
+    "case118mod": "the file states no licence; it is the authors' public research data, redistributed as in its "
+                  "public source repository: cite Bukhsh et al. (2013)",
+    "case39": "MATPOWER's case files are distributed with MATPOWER under its 3-clause BSD licence: keep its notice "
+              "and cite MATPOWER (Zimmerman, Murillo-Sanchez, Thomas, 2011)",
+}
+OTHER_TERMS = "not known to acopfbench: those of the file's source"
+
+
+@dataclass(frozen=True)
+class ExportSettings:
+    """The split (``seed``, ``test_frac``, ``val_frac``: a run's ``seed``, ``data.test_frac`` and
+    ``model.val_frac``), the data licence (a key of :data:`LICENSES`), the dataset version and the
+    most rows per Parquet file."""
+
+    seed: int = 0
+    test_frac: float = 0.1
+    val_frac: float = 0.1
+    license: str = "mit"
+    version: str = "1.0.0"
+    rows_per_file: int = 50_000
+
+    def __post_init__(self):
+        if self.license not in LICENSES:
+            raise ConfigError(f"export.license={self.license!r}: expected one of {', '.join(LICENSES)}")
+        if int(self.rows_per_file) < 1:
+            raise ConfigError(f"export.rows_per_file={self.rows_per_file!r}: must be an integer >= 1")
+
+
+def network_dims(net) -> dict[str, int]:
+    tables = net.case.tables if net.case is not None else {}
+    n_br = len(tables["branch"]) if "branch" in tables else net.n_branch
+    n_gen = len(tables["gen"]) if "gen" in tables else net.n_gen
+    return dimensions(net.n_bus, net.n_gen, net.n_branch, int(net.has_flow_limits.sum()),
+                      int(net.has_angle_limits.sum()), n_br, n_gen)
+
+
+def network_layout(net) -> dict:
+    """The index maps the card states: external bus numbers, the file rows of generators and
+    branches, and which branches have flow-limit and angle-difference rows in ``lam_g``."""
+    ints = lambda a: [int(v) for v in np.asarray(a).ravel()]  # noqa: E731
+    return {"bus_ids": ints(net.bus_ids), "gen_rows": ints(net.gen_rows), "gen_bus_ids": ints(net.bus_ids[net.gen_bus]),
+            "branch_rows": ints(net.branch_rows), "flow_limited": ints(np.flatnonzero(net.has_flow_limits)),
+            "angle_limited": ints(np.flatnonzero(net.has_angle_limits))}
+
+
+def network_file(net) -> tuple[str, bytes, dict]:
+    """(file name, bytes, record) of the network as solved: the parsed case (its modification
+    statements applied) written as MATPOWER, its source and modifications in the header."""
+    from acopfbench.grid.cases import BUNDLED
+    from acopfbench.grid.matpower import write_case
+    name = f"{net.name}.m"
+    source, modification = BUNDLED.get(net.name, (None, f"the MATPOWER file {Path(net.source).name}", "none"))[1:]
+    statements = list(net.case.modifications)
+    header = (f"{net.name}: the network of this dataset, exactly as acopfbench solved it.\nSource: {source}.\n"
+              f"Modification: {modification}.\nStatements of the source file applied: "
+              f"{'; '.join(statements) or 'none'}.\nWritten by acopfbench's export from the parsed tables.")
+    with tempfile.TemporaryDirectory() as tmp:
+        write_case(net.case, Path(tmp) / name, header)
+        data = (Path(tmp) / name).read_bytes()
+    rec = {"file": name, "sha256": hashlib.sha256(data).hexdigest(), "fingerprint": net.fingerprint(),
+           "base_mva": float(net.base_mva), "source": source, "modification": modification,
+           "statements_applied": statements, "terms": NETWORK_TERMS.get(net.name, OTHER_TERMS)}
+    return name, data, rec
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+
+
+def export_tables(ds, net, dims, splits) -> dict:
+    """The three tables as Arrow tables (schema of :func:`acopfbench.data.columns.table_columns`)."""
+    variants = tuple(ds.meta.get("variants", {}))
+    cert = ds.samples["cert_relaxation"].iloc[0] if "cert_relaxation" in ds.samples and len(ds.samples) else ""
+    cols = {t: table_columns(t, variants, cert) for t in TABLES}
+    from acopfbench.data.store import DatasetStore
+    discovery = DatasetStore(Path(ds.path)).read_json("branches.json") if ds.path else {}
+    frames = {"samples": samples_frame(ds, splits, status_flags(dims["n_branch_file"], net.branch_rows),
+                                       status_flags(dims["n_gen_file"], net.gen_rows)),
+              "solutions": solutions_frame(ds, splits),
+              "branches": branches_frame(ds, dims["n_bus"], dims["n_gen"], discovery)}
+    meta = {"format_version": FORMAT_VERSION, "key": ds.meta.get("key"), "case": net.name}
+    return {t: to_arrow(frames[t], cols[t], dims, t, {**meta, "table": t}) for t in TABLES}, cols, discovery
+
+
+def _record(ds, net, settings: ExportSettings, software: dict, dims, net_rec, discovery, tables) -> dict:
+    """The export's ``dataset.json``: provenance, splits, dimensions, layout and counts."""
+    meta = ds.meta
+    counts, arrow_bytes = {}, {}
+    for t, tab in tables.items():
+        split = np.asarray(tab.column("split").to_pylist(), dtype=object)
+        names = list(dict.fromkeys(split.tolist()))
+        counts[t] = {s: int((split == s).sum()) for s in names}
+        arrow_bytes[t] = {s: int(tab.filter(tab.column("split").to_numpy(zero_copy_only=False) == s).nbytes)
+                          for s in names}
+    counts["samples_total"] = int(len(ds.samples))
+    lic = LICENSES[settings.license]
+    return _jsonable({
+        "format": "acopfbench-export", "format_version": FORMAT_VERSION, "dataset_version": settings.version,
+        "name": f"acopfbench-{net.name}-{meta['key']}", "case": net.name, "key": meta["key"],
+        "pretty_name": f"acopfbench {net.name}: every local ACOPF optimum, certified global labels ({len(ds.samples)} loads)",
+        "content": meta["content"], "created": meta.get("created", "unknown"),
+        "variants": meta.get("variants", {}), "n_samples": int(len(ds.samples)),
+        "splits": {"seed": settings.seed, "test_frac": settings.test_frac, "val_frac": settings.val_frac,
+                   "n_labelled": int((ds.samples.global_branch >= 0).sum())},
+        "dims": dims, "layout": network_layout(net), "network": net_rec,
+        "license": {"id": settings.license, "name": lic[0], "url": lic[1]},
+        "software": {"build": meta.get("software"), "export": software},
+        "discovery": discovery, "certified_gap": CERTIFIED_GAP,
+        "counts": counts, "arrow_bytes": arrow_bytes, "summary": ds.summary(),
+    })
+
+
+def _meta(data: bytes, rows: int | None = None) -> dict:
+    out = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    return out if rows is None else {**out, "rows": rows}
+
+
+def build_files(ds, net, settings: ExportSettings, software: dict) -> tuple[dict[str, bytes], dict]:
+    """Every file of the export, path -> bytes, and its ``dataset.json`` record."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    dims = network_dims(net)
+    splits = assign_splits(ds.samples, settings.seed, settings.test_frac, settings.val_frac, net.name)
+    tables, cols, discovery = export_tables(ds, net, dims, splits)
+    files: dict[str, bytes] = {}
+    rows: dict[str, int] = {}
+    for t, tab in tables.items():
+        for path, data in split_files(tab, t, int(settings.rows_per_file)).items():
+            files[path] = data
+            rows[path] = pq.read_metadata(pa.BufferReader(data)).num_rows
+    net_name, net_bytes, net_rec = network_file(net)
+    files[net_name] = net_bytes
+    files["check_labels.py"] = (Path(checks.__file__).read_text(encoding="utf-8") + checks.SCRIPT_FOOTER).encode()
+    info = _record(ds, net, settings, software, dims, net_rec, discovery, tables)
+    info["files_per_split"] = {t: {p.split("/")[1].split("-")[0]: int(p.rsplit("-of-", 1)[1][:5])
+                                   for p in files if p.startswith(f"{t}/")} for t in TABLES}
+    files["dataset.json"] = json.dumps(info, indent=1, sort_keys=True).encode()
+    meta = {p: _meta(b, rows.get(p)) for p, b in files.items()}
+    frames = {t: tables[t].to_pandas() for t in TABLES}
+    summary = checks.summary(frames["samples"], frames["solutions"], frames["branches"])
+    features = {t: [c.feature(dims) for c in cols[t]] for t in TABLES}
+    files["README.md"] = write_card(info, cols, features, meta, summary).encode()
+    doc = croissant(info, cols, meta, citation(info), intro(info).split("\n\n")[1].replace("\n", " "))
+    files["croissant.json"] = (json.dumps(doc, indent=1) + "\n").encode()
+    files["SHA256SUMS"] = "".join(f"{hashlib.sha256(b).hexdigest()}  {p}\n" for p, b in sorted(files.items())).encode()
+    return files, info
+
+
+def _replace_dir(tmp: Path, out: Path) -> None:
+    """Move the written folder ``tmp`` to ``out``, replacing an earlier export there."""
+    if out.exists():
+        if not out.is_dir() or (any(out.iterdir()) and not (out / "SHA256SUMS").is_file()):
+            raise ConfigError(f"export.dir={out}: exists and is not an earlier export (no SHA256SUMS); "
+                              f"choose a new or empty folder")
+        old = out.with_name(f".{out.name}.old-{os.getpid()}")
+        os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old)
+    else:
+        os.replace(tmp, out)
+
+
+def export_dataset(ds, net, out_dir: str | Path, settings: ExportSettings | None = None,
+                   software: dict | None = None) -> dict:
+    """Write the export of the labelled dataset ``ds`` of network ``net`` to ``out_dir`` (see the
+    module docstring); ``software``: the exporting environment (versions, commit) for the card.
+    Returns the ``dataset.json`` record with ``files`` (path -> sha256, bytes, rows) added."""
+    settings = settings or ExportSettings()
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"export.dir={out}: exists and is not a folder")
+    files, info = build_files(ds, net, settings, dict(software or {}))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        for path, data in files.items():
+            (tmp / path).parent.mkdir(parents=True, exist_ok=True)
+            (tmp / path).write_bytes(data)
+        os.chmod(tmp, 0o755)
+        _replace_dir(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return {**info, "files": {p: _meta(b) for p, b in sorted(files.items())}}
