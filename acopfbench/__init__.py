@@ -20,7 +20,7 @@ The package is layered; each subpackage is one layer and imports only from the l
     core       errors, tolerances, progress, thread settings
 
 The command modules keep their short names for ``python -m``: ``python -m acopfbench.solve`` runs
-:mod:`acopfbench.app.solve` (likewise ``discover``, ``build_data``, ``report``, ``atlas``,
+:mod:`acopfbench.app.solve` (likewise ``discover``, ``build_data``, ``export``, ``report``, ``atlas``,
 ``main_job``); :data:`COMMANDS` maps each to its module.
 """
 
@@ -36,7 +36,7 @@ one_thread_per_process()
 
 #: ``python -m acopfbench.<name>`` -> the module it runs
 COMMANDS = {name: f"acopfbench.app.{name}" for name in
-            ("solve", "discover", "build_data", "report", "atlas", "main_job")}
+            ("solve", "discover", "build_data", "export", "report", "atlas", "main_job")}
 
 
 class _CommandFinder(importlib.abc.MetaPathFinder):

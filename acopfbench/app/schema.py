@@ -54,6 +54,7 @@ class DataConfig:
     lagrangian_solve: Optional[str] = None  # flat | continuation; None: the case's default
     shard_size: int = 100
     cache_dir: Optional[str] = None  # None: runs/datasets (or $ACOPFBENCH_CACHE)
+    source: Optional[str] = None  # an exported dataset folder (acopfbench-export) to run on instead of the cache
     discovery: DiscoveryConfig = field(default_factory=DiscoveryConfig)
 
 
@@ -79,6 +80,17 @@ class ParallelConfig:
 
 
 @dataclass
+class ExportConfig:
+    """``acopfbench-export``: where to write the dataset's folder and what its card states (the
+    split is the run's: ``seed``, ``data.test_frac``, ``model.val_frac``)."""
+
+    dir: Optional[str] = None  # the folder to write (required)
+    license: str = "mit"  # the labels' licence (a Hugging Face id: mit, cc-by-4.0, cc-by-sa-4.0, cc0-1.0, odc-by)
+    version: str = "1.0.0"  # the dataset's version (the card's changelog and errata refer to it)
+    rows_per_file: int = 50000  # most rows per Parquet file (a split of more rows is sharded)
+
+
+@dataclass
 class CaseDefaults:
     """A network's dataset size and load variation where ``data.n_samples`` / ``data.variation``
     are null; the values live in ``conf/config.yaml`` only (``case_defaults``, ``other_case_defaults``)."""
@@ -99,6 +111,7 @@ class RunConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     parallel: ParallelConfig = field(default_factory=ParallelConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
     case_defaults: dict[str, CaseDefaults] = field(default_factory=dict)  # per network name
     other_case_defaults: CaseDefaults = field(default_factory=CaseDefaults)  # any other network
     progress: Optional[bool] = None  # None: a bar when stderr is a terminal

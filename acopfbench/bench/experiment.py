@@ -60,8 +60,28 @@ def dataset_spec(cfg, net) -> DatasetSpec:
                        lagrangian_solve=s["lagrangian_solve"])
 
 
+def run_network(cfg):
+    """The run's network: the exported folder's network file with ``data.source`` (the case it
+    was solved on), else ``case``."""
+    source = cfg.data.get("source")
+    if source:
+        from acopfbench.data.folder import ExportedFolder
+        from acopfbench.data.imported import read_network
+        return read_network(ExportedFolder(source))
+    return load_case(cfg.case)
+
+
 def get_dataset(cfg, net, progress=None):
+    """(spec, dataset) of the run: built or read from the cache, or with ``data.source`` read from
+    an exported folder (:func:`acopfbench.data.imported.read_exported`; the spec then holds the
+    run's settings, the dataset's own key is ``ds.meta["key"]``)."""
     spec = dataset_spec(cfg, net)
+    if cfg.data.get("source"):
+        from acopfbench.data.imported import read_exported
+        ds = read_exported(cfg.data.source, variants=spec.lagrangian_variants, net=net)
+        log.info("dataset %s: %d samples read from the exported folder %s (key %s) in %.1f s", net.name,
+                 len(ds.samples), cfg.data.source, ds.meta["key"], ds.build_time_s)
+        return spec, ds
     cache = cfg.data.cache_dir or None
     log.info("dataset %s: key %s, %d samples, variation %g: building or reading from the cache %s", net.name,
              spec.key(), spec.n_samples, spec.variation, cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
@@ -104,7 +124,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     check_run_settings(cfg)  # before the case is read or any dataset is built
-    net = load_case(cfg.case)
+    net = run_network(cfg)
     log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
     spec, ds = get_dataset(cfg, net, progress=progress)
     emit_metrics({"time.dataset_s": ds.build_time_s})
@@ -129,10 +149,10 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "dataset_build_time_s": ds.build_time_s,
         "run_time_s": time.perf_counter() - t_start,
     })
-    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
-               "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
+    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": ds.meta.get("key", spec.key()),
+               "dataset_path": ds.path, "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
-               "n_samples": spec.n_samples, "variation": spec.variation}
+               "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"]["variation"]}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)
 

@@ -52,6 +52,8 @@ def ipopt_version() -> dict:
 
 
 def dataset_software() -> dict:
-    """What a dataset records of the software that labels it: Python, :data:`DATASET_PACKAGES`,
-    IPOPT and its linear solver."""
-    return {"python": platform.python_version(), **package_versions(), **ipopt_version()}
+    """What a dataset records of the software that labels it: Python, :data:`DATASET_PACKAGES`
+    (acopfbench's own version as the running code states it, whatever install's metadata is
+    found), IPOPT and its linear solver."""
+    from acopfbench import __version__
+    return {"python": platform.python_version(), **package_versions(), "acopfbench": __version__, **ipopt_version()}
