@@ -130,3 +130,33 @@ def pypower_runopf(ppc: dict, start_from_case: bool = False, **ppopt) -> dict:
 
     with _pypower_patched(start_from_case):
         return runopf(ppc, ppoption(VERBOSE=0, OUT_ALL=0, **ppopt))
+
+
+# ------------------------------------------------------------------------------------------------
+# One small exported dataset for the whole session (tests/test_export.py, test_folder_views.py):
+# the 22-bus network, 60 loads in one shard of 60, exported once with fixed provenance.
+# ------------------------------------------------------------------------------------------------
+
+#: The overrides of the session's dataset, for the command-line tools (the same cache key).
+EXPORT22_OVERRIDES = ("case=22", "data.n_samples=60", "data.shard_size=60")
+
+#: The exporting environment the session's library export records (fixed, so the bytes are too).
+EXPORT22_SOFTWARE = {"acopfbench": "test", "commit": "test"}
+
+
+@pytest.fixture(scope="session")
+def export22(tmp_path_factory):
+    """(dataset, network, cache folder, exported folder, export record) of the session's dataset."""
+    from types import SimpleNamespace
+
+    from acopfbench.data.dataset import build_dataset
+    from acopfbench.data.export import ExportSettings, export_dataset
+    from acopfbench.data.spec import DatasetSpec
+    from acopfbench.grid.cases import load_case
+    root = tmp_path_factory.mktemp("export22")
+    net = load_case("22")
+    ds = build_dataset(DatasetSpec(net=net, n_samples=60, shard_size=60), cache_dir=root / "cache", n_jobs=2,
+                       progress=False)
+    folder = root / "ds"
+    info = export_dataset(ds, net, folder, ExportSettings(), EXPORT22_SOFTWARE)
+    return SimpleNamespace(ds=ds, net=net, cache=root / "cache", folder=folder, info=info)

@@ -34,7 +34,7 @@ def _build(cfg, net) -> int:
     """Build (or read) the run's dataset of ``net`` and print its summary as JSON."""
     import json
 
-    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.bench.run_data import get_dataset
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     out = {"case": net.name, "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s, **ds.summary()}
     print(json.dumps(out, indent=2, default=str))

@@ -48,7 +48,7 @@ def _export(cfg, net) -> int:
     import json
     import time
 
-    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.bench.run_data import get_dataset
     from acopfbench.core.errors import ConfigError
     from acopfbench.data.export import ExportSettings, export_dataset
     if not cfg.export.dir:

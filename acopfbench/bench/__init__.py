@@ -7,7 +7,8 @@ May import: ``core`` to ``reporting``.  Public names (imported on first use): se
 from acopfbench.core.lazy import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
-    'experiment': ['run_job', 'dataset_spec', 'get_dataset', 'RunOutcome'],
+    'experiment': ['run_job', 'RunOutcome'],
+    'run_data': ['dataset_spec', 'get_dataset', 'run_network'],
     'harness': ['evaluate'],
     'metrics': ['compute'],
     'settings': ['check_run_settings'],

@@ -34,13 +34,13 @@ RTOL = 1e-9
 
 
 def read_table(root: Path, table: str) -> pd.DataFrame:
-    """Every Parquet file of ``table``, concatenated in file-name order, with ``_file`` (the path in
-    the folder) and ``_row`` (the row within that file)."""
+    """Every Parquet file of ``table``, concatenated in file-name order, with ``at_file`` (the path in
+    the folder) and ``at_row`` (the row within that file)."""
     parts = []
     for path in sorted((root / table).glob("*.parquet")):
         df = pd.read_parquet(path)
-        df["_file"] = f"{table}/{path.name}"
-        df["_row"] = range(len(df))
+        df["at_file"] = f"{table}/{path.name}"
+        df["at_row"] = range(len(df))
         parts.append(df)
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
@@ -105,7 +105,7 @@ def check_checksums(root: Path) -> list[str]:
 
 
 def _where(r) -> str:
-    return f"{r._file} row {r._row} (sample {r.sample}, branch {r.branch})"
+    return f"{r.at_file} row {r.at_row} (sample {r.sample}, branch {r.branch})"
 
 
 def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
@@ -120,9 +120,9 @@ def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
         has = r.sample in g.index
         want = int(g.at[r.sample, "branch"]) if has else -1
         if int(r.global_branch) != want:
-            out.append(f"{r._file} row {r._row} (sample {r.sample}): global_branch {r.global_branch}, its global row is branch {want}")
+            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): global_branch {r.global_branch}, its global row is branch {want}")
         elif has and abs(r.f_global - g.at[r.sample, "objective"]) > RTOL * abs(r.f_global):
-            out.append(f"{r._file} row {r._row} (sample {r.sample}): f_global {r.f_global} differs from its global row's objective")
+            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): f_global {r.f_global} differs from its global row's objective")
     for r in solutions[solutions.label == "local"].itertuples():
         fg = g.at[r.sample, "objective"] if r.sample in g.index else float("nan")
         if not r.objective > fg:
@@ -136,7 +136,7 @@ def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
     if "certified" in samples:
         want = samples.gap.le(CERTIFIED_GAP) & samples.gap.notna()
         for r in samples[samples.certified.astype(bool) != want].itertuples():
-            out.append(f"{r._file} row {r._row} (sample {r.sample}): certified={r.certified} with gap {r.gap}")
+            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): certified={r.certified} with gap {r.gap}")
     return out
 
 

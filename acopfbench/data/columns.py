@@ -125,7 +125,7 @@ SOLUTIONS = (
     _c("qg", "float64", PU, "Reactive output of each generator.", "n_gen"),
     _c("lam_p", "float64", PER_PU, _LAM_P, "n_bus"),
     _c("lam_q", "float64", PER_PU, "Multiplier of the reactive power balance (sign as lam_p).", "n_bus"),
-    _c("x", "float64", "rad | p.u.", "Full primal point [va (n_bus), vm (n_bus), pg (n_gen), qg (n_gen)] (layout x in the card); " + _STATE, "nx"),
+    _c("x", "float64", "rad, p.u.", "Full primal point [va (n_bus), vm (n_bus), pg (n_gen), qg (n_gen)] (layout x in the card); " + _STATE, "nx"),
     _c("lam_g", "float64", PER_PU, "Constraint multipliers [lam_p (n_bus), lam_q (n_bus), from-end flow limits (n_lim), to-end flow limits "
        "(n_lim), angle-difference limits (n_ang)] (layout lam_g in the card); " + _STATE, "ng"),
     _c("lam_x", "float64", "$/h per unit of x", "Bound multipliers of x (layout x): negative at an active lower bound, positive at an active upper bound; " + _STATE, "nx"),
@@ -164,7 +164,7 @@ BRANCHES = (
     _c("qg", "float64", PU, "Reactive outputs.", "n_gen"),
     _c("lam_p", "float64", PER_PU, _LAM_P, "n_bus"),
     _c("lam_q", "float64", PER_PU, "Multiplier of the reactive power balance.", "n_bus"),
-    _c("x", "float64", "rad | p.u.", "Full primal point (layout x); the start of every continuation.", "nx"),
+    _c("x", "float64", "rad, p.u.", "Full primal point (layout x); the start of every continuation.", "nx"),
     _c("lam_g", "float64", PER_PU, "Constraint multipliers (layout lam_g).", "ng"),
     _c("lam_x", "float64", "$/h per unit of x", "Bound multipliers (layout x).", "nx"),
 )
