@@ -261,3 +261,21 @@ def test_an_altered_folder_or_a_missing_variant_is_refused(export22, tmp_path):
     (bad / "samples" / "test-00000-of-00001.parquet").write_bytes(b"not parquet")
     with pytest.raises(DatasetError, match="SHA-256 differs"):
         read_exported(bad)
+
+
+@pytest.mark.slow
+def test_a_run_from_the_folder_reports_the_cache_runs_metrics(export22, tmp_path):
+    """``acopfbench method=lagrangian ... data.source=<folder>`` trains and evaluates on the exported
+    folder: the same cost ratio, global rate and training set as the same run from the cache."""
+    common = ("method=lagrangian", "local_frac=0.5", *EXPORT22_OVERRIDES, "tracking=none", "model.max_epochs=40",
+              f"data.cache_dir={export22.cache}")
+    runs = {}
+    for name, extra in (("cache", ()), ("folder", (f"data.source={export22.folder}",))):
+        p = run_cli("acopfbench", *common, *extra, f"hydra.run.dir={tmp_path}/{name}", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr[-2000:]
+        runs[name] = __import__("json").loads((tmp_path / name / "metrics.json").read_text())
+    for k in ("cost_ratio_mean", "cost_ratio_max", "global_rate", "n_train", "n_local_train", "dataset_samples"):
+        assert runs["folder"][k] == runs["cache"][k], k
+    a, b = (pd.read_parquet(tmp_path / n / "instances.parquet") for n in ("cache", "folder"))
+    assert a["sample"].tolist() == b["sample"].tolist()
+    assert np.array_equal(a["objective"].to_numpy(float), b["objective"].to_numpy(float))

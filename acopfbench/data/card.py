@@ -200,10 +200,12 @@ def provenance_section(info: dict) -> str:
         ("discovery result", f"{disc.get('starts', '?')} starts, {disc.get('converged', '?')} converged, "
                              f"{len(disc.get('branches', []))} optima: {optima}"),
         ("acopfbench", f"{c['package_version']} (labels); export by {sw['export'].get('acopfbench', '?')}, "
-                       f"commit `{sw['export'].get('commit', 'unknown')}`"),
+                       f"commit `{sw['export'].get('commit', 'unknown')}`"
+                       f"{' with uncommitted changes' if sw['export'].get('commit_dirty') else ''}"),
         ("software at the build", ", ".join(f"{k} {v}" for k, v in sorted(build.items())) or
          "not recorded (the dataset was built before acopfbench recorded it)"),
-        ("software at the export", ", ".join(f"{k} {v}" for k, v in sorted(sw["export"].items()) if k != "commit")),
+        ("software at the export", ", ".join(f"{k} {v}" for k, v in sorted(sw["export"].items())
+                                             if k not in ("commit", "commit_dirty"))),
     ]
     return "## Provenance\n\n" + _kv_table(rows)
 
