@@ -10,6 +10,7 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -18,7 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from tests.conftest import EXPORT22_OVERRIDES, EXPORT22_SOFTWARE
+from tests.conftest import EXPORT22_OVERRIDES, EXPORT22_SOFTWARE, REPO
 from tests.test_solve import run_cli
 
 
@@ -46,7 +47,8 @@ def test_command_exports_a_checked_folder_without_machine_paths(export22, tmp_pa
     if shutil.which("sha256sum"):
         check = subprocess.run(["sha256sum", "-c", "SHA256SUMS"], cwd=out, capture_output=True, text=True)
         assert check.returncode == 0 and check.stdout.count(": OK") == len(listed), check.stdout
-    roots = {str(tmp_path), str(export22.cache), str(export22.folder.parent), sys.prefix, "/home/", "/work/"}
+    roots = {str(tmp_path), str(export22.cache), str(export22.folder.parent), sys.prefix, str(Path.home()),
+             str(REPO.parent)}
     for f in _files(out):
         data = (out / f).read_bytes()
         assert not [r for r in roots if r.encode() in data], f

@@ -1,5 +1,6 @@
 """Labelled datasets: what defines one (the spec and its cache keys), the labels of each sampled load,
-the verified cache folder, the build driver, and the training sets drawn from a dataset.
+the verified cache folder, the build driver, the training sets drawn from a dataset, and its export
+as a self-contained folder (schema, splits, card, Croissant, label checks) and reading one back.
 
 May import: ``core``, ``grid``, ``opf``, ``certify``, ``discovery``.  Public names (imported on first use): see :data:`__all__`.
 """
@@ -13,4 +14,7 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     'store': ['DatasetStore'],
     'trainset': ['TrainingSet', 'training_set', 'check_split'],
     'state': ['dual_columns', 'stack_state'],
+    'export': ['export_dataset', 'ExportSettings'],
+    'folder': ['ExportedFolder'],
+    'imported': ['read_exported'],
 })
