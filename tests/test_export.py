@@ -54,6 +54,21 @@ def test_command_exports_a_checked_folder_without_machine_paths(export22, tmp_pa
         assert not [r for r in roots if r.encode() in data], f
 
 
+def test_the_command_without_a_folder_exits_2_with_one_line(tmp_path):
+    p = run_cli("acopfbench.export", "case=22", f"hydra.run.dir={tmp_path}/run", f"data.cache_dir={tmp_path}/c",
+                cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.splitlines() == ["error: export.dir is not set: give the folder to write, "
+                                                           "e.g. export.dir=exports/case22"], p.stderr
+    assert not (tmp_path / "c").exists()
+
+
+def test_an_unknown_licence_is_refused():
+    from acopfbench.core.errors import ConfigError
+    from acopfbench.data.export import ExportSettings
+    with pytest.raises(ConfigError, match="export.license='gpl'"):
+        ExportSettings(license="gpl")
+
+
 def test_a_second_export_of_the_same_cache_is_identical(export22, tmp_path):
     from acopfbench.data.export import ExportSettings, export_dataset
     export_dataset(export22.ds, export22.net, tmp_path / "again", ExportSettings(), EXPORT22_SOFTWARE)
