@@ -71,3 +71,16 @@ def test_modifications_change_the_cache_key_and_enter_the_content(net22):
     assert len({plain.key(), a.key(), b.key()}) == 3
     assert "modifications" not in plain.content()  # an unmodified network's key is what it was
     assert a.content()["modifications"] == [{"load": 0.95}]
+
+
+def test_the_parsed_case_carries_the_modifications(net22, tmp_path):
+    """A network file written from the modified network's case reads back as the modified network."""
+    from acopfbench.grid.matpower import write_case
+    from acopfbench.grid.network import read_network
+    m = apply_modifications(net22, [{"vm": [0.9, 1.1]}, {"load": 0.9}, {"qmin": -3, "gens": [1]}, {"rate": 2},
+                                    {"linear_cost": True}])
+    write_case(m.case, tmp_path / "m.m", "modified")
+    back = read_network(tmp_path / "m.m")
+    assert back.fingerprint() == m.fingerprint()  # the file is the network solved, bit for bit
+    assert net22.case.tables["bus"][0, 11] != 1.1 or net22.case.tables["bus"][0, 12] != 0.9  # original intact
+    assert any("acopfbench modify" in s for s in m.case.modifications)

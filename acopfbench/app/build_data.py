@@ -48,7 +48,7 @@ def main() -> None:
 def _build(cfg, net) -> int:
     """Build (or read) the run's dataset of ``net`` and print its summary as JSON."""
 
-    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.bench.run_data import get_dataset
     from acopfbench.core.jsonout import to_json
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     out = {"case": net.name, "status": "built", "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s,

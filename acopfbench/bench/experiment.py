@@ -19,13 +19,10 @@ import pandas as pd
 
 from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
-from acopfbench.grid.cases import load_case
 from acopfbench.bench.settings import check_run_settings, check_run_values
-from acopfbench.grid.modify import apply_modifications
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.data.dataset import DatasetSpec, build_dataset
+from acopfbench.bench.run_data import case_settings, dataset_spec, get_dataset, run_network  # noqa: F401  (re-exported)
 from acopfbench.data.trainset import training_set
-from acopfbench.discovery.search import DiscoverySettings
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, get_method
 from acopfbench.bench.metrics import compute
@@ -33,44 +30,6 @@ from acopfbench.learning.models import History
 from acopfbench.core.progress import emit_metrics
 
 log = logging.getLogger(__name__)
-
-
-def case_settings(cfg, net) -> dict:
-    """Dataset size, load variation and Lagrangian solve of this run: the ``data`` group where set, otherwise the
-    network's ``case_defaults`` (the paper's sizes), otherwise ``other_case_defaults`` (all in
-    ``conf/config.yaml``)."""
-    defaults = cfg.case_defaults.get(net.modified_from or net.name) or cfg.other_case_defaults
-    n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.n_samples
-    var = cfg.data.variation if cfg.data.variation is not None else defaults.variation
-    solve = cfg.data.get("lagrangian_solve")
-    solve = solve if solve is not None else defaults.get("lagrangian_solve", "flat")
-    return {"n_samples": int(n), "variation": float(var), "lagrangian_solve": str(solve)}
-
-
-def dataset_spec(cfg, net) -> DatasetSpec:
-    s = case_settings(cfg, net)
-    check_run_settings(cfg, s["n_samples"])
-    disc = DiscoverySettings.from_dict(dict(cfg.data.discovery)).as_dict()  # escalation keys only where not default
-    variants = list(cfg.data.lagrangian_variants)
-    mv = cfg.method.get("variant")
-    if mv and cfg.method.name in ("lagrangian", "lagrangian_relabel") and mv not in variants:
-        variants.append(mv)  # the targets this method trains on (cached per variant, computed on demand)
-    return DatasetSpec(net=net, n_samples=s["n_samples"], variation=s["variation"], seed=int(cfg.data.seed),
-                       lagrangian_variants=tuple(variants), certificate=cfg.data.certificate,
-                       discovery=disc, shard_size=int(cfg.data.shard_size),
-                       lagrangian_solve=s["lagrangian_solve"])
-
-
-def get_dataset(cfg, net, progress=None):
-    spec = dataset_spec(cfg, net)
-    cache = cfg.data.cache_dir or None
-    log.info("dataset %s: key %s, %d samples, variation %g: building or reading from the cache %s", net.name,
-             spec.key(), spec.n_samples, spec.variation, cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
-    ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
-                       scheduler_address=cfg.parallel.scheduler_address or None, progress=progress,
-                       need_local=float(cfg.get("local_frac", 0.0)) > 0)
-    log.info("dataset %s ready in %.1f s at %s: %s", net.name, ds.build_time_s, ds.path, ds.summary())
-    return spec, ds
 
 
 def _curves(info: dict) -> pd.DataFrame:
@@ -106,7 +65,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     t_start = time.perf_counter()
     check_run_settings(cfg)  # every value, before the case is read or any dataset is built
     check_run_values(cfg)
-    net = apply_modifications(load_case(cfg.case), cfg.get("modify"))
+    net = run_network(cfg)
     log.info("network %s: %d buses, %d generators, %d branches%s", net.name, net.n_bus, net.n_gen, net.n_branch,
              f"; modifications {net.modifications}" if net.modifications else "")
     spec, ds = get_dataset(cfg, net, progress=progress)
@@ -132,10 +91,11 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "dataset_build_time_s": ds.build_time_s,
         "run_time_s": time.perf_counter() - t_start,
     })
-    context = {"case": net.name, "modifications": net.modifications, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
-               "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
+    context = {"case": net.name, "modifications": net.modifications, "network_fingerprint": net.fingerprint(),
+               "dataset_key": ds.meta.get("key", spec.key()),
+               "dataset_path": ds.path, "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
-               "n_samples": spec.n_samples, "variation": spec.variation}
+               "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"]["variation"]}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)
 

@@ -34,6 +34,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from acopfbench.core.errors import ConfigError
+from acopfbench.grid.network import from_case
 
 SELECTORS = ("buses", "gens", "branches")
 KINDS = ("load", "load_p", "load_q", "vm", "vmin", "vmax", "vm_scale", "qmin", "qmax", "pg_scale", "qg_scale",
@@ -128,6 +129,49 @@ def _apply_one(net, key: str, value, mod: Mapping, i: int) -> None:
             net.cost[_selected(net, mod, i, "gen"), 2:] = 0.0
 
 
+# MATPOWER columns (0-based) each modification changes in the parsed case's tables
+_BUS = {"pd": 2, "qd": 3, "vmax": 11, "vmin": 12}
+_GEN = {"qmax": 3, "qmin": 4, "pmax": 8, "pmin": 9}
+_RATE_A = 5
+
+
+def _apply_to_case(case, net, key: str, value, mod: Mapping, i: int) -> None:
+    """The same modification on the parsed case's tables (MATPOWER units), so that a network file
+    written from ``net.case`` is the modified network."""
+    t = case.tables
+    if key in ("load", "load_p", "load_q", "vm", "vmin", "vmax", "vm_scale"):
+        rows = net.bus_rows[_selected(net, mod, i, "bus")]
+        bus = t["bus"]
+        if key in ("load", "load_p"):
+            bus[rows, _BUS["pd"]] *= value
+        if key in ("load", "load_q"):
+            bus[rows, _BUS["qd"]] *= value
+        if key == "vm":
+            bus[rows, _BUS["vmin"]], bus[rows, _BUS["vmax"]] = value
+        elif key == "vm_scale":
+            bus[rows, _BUS["vmin"]] *= value[0]
+            bus[rows, _BUS["vmax"]] *= value[1]
+        elif key in ("vmin", "vmax"):
+            bus[rows, _BUS[key]] = value
+    elif key in ("qmin", "qmax", "pg_scale", "qg_scale"):
+        rows = net.gen_rows[_selected(net, mod, i, "gen")]
+        gen = t["gen"]
+        if key in ("qmin", "qmax"):
+            gen[rows, _GEN[key]] = value
+        else:
+            for c in (("pmin", "pmax") if key == "pg_scale" else ("qmin", "qmax")):
+                gen[rows, _GEN[c]] *= value
+    elif key in ("rate", "drop_line_limits"):
+        rows = net.branch_rows[_selected(net, mod, i, "branch")]
+        t["branch"][rows, _RATE_A] = t["branch"][rows, _RATE_A] * value if key == "rate" else 0.0
+    elif key == "linear_cost":
+        gc = t["gencost"]
+        for r in net.gen_rows[_selected(net, mod, i, "gen")]:
+            n = int(gc[r, 3])  # NCOST: coefficients from the highest degree down, from column 4
+            if int(gc[r, 0]) == 2 and n > 2:
+                gc[r, 4:4 + n - 2] = 0.0
+
+
 def label(mods: list[dict]) -> str:
     """A short, file-name-safe label of ``mods`` (``vm0.9_1.1+load0.9``)."""
     parts = []
@@ -179,13 +223,24 @@ def apply_modifications(net, mods):
     mods = normalise(mods)
     if not mods:
         return net
-    out = copy.deepcopy(net)
-    out.case = net.case
+    case, net.case = net.case, None
+    try:
+        out = copy.deepcopy(net)
+    finally:
+        net.case = case
+    out.case = copy.deepcopy(case) if case is not None else None
     for i, mod in enumerate(mods):
         for k, v in mod.items():
             if k not in SELECTORS:
                 _apply_one(out, k, v, mod, i)
-    out.modified_from = net.name
+                if out.case is not None:
+                    _apply_to_case(out.case, out, k, v, mod, i)
+    if out.case is not None:
+        out.case.modifications = [*out.case.modifications, *(f"acopfbench modify: {json.dumps(m)}" for m in mods)]
+        rebuilt = from_case(out.case)  # the network exactly as its (modified) tables give it
+        rebuilt.source, rebuilt.warnings = out.source, out.warnings
+        out = rebuilt
+    out.modified_from = net.modified_from or net.name
     out.modifications = [*net.modifications, *mods]
     out.name = f"{net.name}+{label(mods)}"
     return out
