@@ -65,7 +65,8 @@ def main(cfg: DictConfig):
     multirun = hc.mode == RunMode.MULTIRUN
     try:
         metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
-                              check=lambda: _check_grid_run(cfg, list(hc.overrides.task), multirun))
+                              check=lambda: _check_grid_run(cfg, list(hc.overrides.task), multirun),
+                              overrides=list(hc.overrides.task))
     except InputError:
         raise SystemExit(EXIT_INPUT_ERROR) from None  # tracked_run printed the one line
 
@@ -73,7 +74,13 @@ def main(cfg: DictConfig):
 
 
 def cli() -> None:
-    """The ``acopfbench`` console script."""
+    """The ``acopfbench`` console script: a ``method=`` override naming no known method (built in
+    or from an installed plugin) ends it with status 2 and the list of known methods, before Hydra
+    composes anything."""
+    import sys
+
+    from acopfbench.app.method_check import check_method_overrides
+    run_entry(lambda: check_method_overrides(sys.argv[1:]), "acopfbench")
     run_entry(main, "acopfbench")
 
 

@@ -32,6 +32,15 @@ class MethodConfig:
     regressor: Optional[str] = None  # regression_pd: ridge (PCA + ridge, default) | mlp
     alpha: Optional[float] = None  # regression_pd: ridge penalty (None: chosen on a validation split)
     n_components: Optional[int] = None  # regression_pd: principal components of the loads kept (None: all)
+    loss: Optional[str] = None  # label_free: primal_dual | penalty
+    rounds: Optional[int] = None  # label_free: outer rounds
+    rho: Optional[float] = None  # label_free: initial penalty weight
+    rho_growth: Optional[float] = None  # label_free: penalty growth after a round without progress
+    epochs: Optional[int] = None  # label_free: training epochs over all rounds (None: model.max_epochs)
+    batch_size: Optional[int] = None  # label_free: mini-batch (None: model.batch_size)
+    # a plugin's own parameters (docs/METHOD_CONTRACT.md): its config's ``params:`` mapping,
+    # checked against the class's ``param_defaults`` where it declares them
+    params: dict[str, Any] = field(default_factory=dict)
 
 
 #: The ``model`` group's schema is the training configuration itself.
@@ -69,6 +78,9 @@ class TrackingConfig:
     uri: str = "sqlite:///runs/mlflow.db"
     experiment: str = "acopfbench"
     artifact_location: Optional[str] = None  # None: runs/mlartifacts
+    # a job whose configuration matches a FINISHED run of the experiment is skipped (its metrics
+    # reused): a rerun of an interrupted sweep runs only what is missing
+    skip_finished: bool = False
 
 
 @dataclass

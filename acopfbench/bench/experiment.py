@@ -7,6 +7,7 @@ curves (``curves.csv``) and the trained weights (``weights.pt``).  Tracking is l
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import sys
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
 from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
@@ -26,7 +28,8 @@ from acopfbench.data.dataset import DatasetSpec, build_dataset
 from acopfbench.data.trainset import training_set
 from acopfbench.discovery.search import DiscoverySettings
 from acopfbench.bench.harness import evaluate
-from acopfbench.learning.methods import Context, get_method
+from acopfbench.learning.methods import Context, Method, get_method
+from acopfbench.bench.contract import calling, check_prediction, describe, inputs_only, method_params, no_ipopt
 from acopfbench.bench.metrics import compute
 from acopfbench.learning.models import History
 from acopfbench.core.progress import emit_metrics
@@ -104,6 +107,9 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     check_run_settings(cfg)  # before the case is read or any dataset is built
+    name = str(cfg.method.name)
+    cls = get_method(name)  # an unknown method or a broken plugin fails before any dataset is built
+    params = method_params(cls, name, OmegaConf.to_container(cfg.method, resolve=True))
     net = load_case(cfg.case)
     log.info("network %s: %d buses, %d generators, %d branches", net.name, net.n_bus, net.n_gen, net.n_branch)
     spec, ds = get_dataset(cfg, net, progress=progress)
@@ -112,13 +118,9 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                       local_choice=cfg.data.local_choice)
     ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
                   ipopt_options=dict(cfg.solver.ipopt or {}))
-    params = {k: v for k, v in dict(cfg.method).items() if k != "name" and v is not None}
-    method = get_method(cfg.method.name)(params, ctx)
-    t0 = time.perf_counter()
-    info = method.fit(ts.train)
-    train_time = time.perf_counter() - t0
-    emit_metrics({"time.train_s": train_time})
-    pred = method.predict(ts.test)
+    method = calling(name, "its constructor", cls, params, ctx)
+    method.name = name  # the run's name for it (a plugin's class may not set one)
+    info, pred, train_time, predict_wall = fit_predict(method, name, ts)
     df = evaluate(method, ts.test, ctx, pred, baselines=tuple(cfg.solver.baselines), progress=progress)
     summary = ds.summary()
     metrics = _run_metrics(compute(df, method.kind), info, {
@@ -127,7 +129,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "dataset_samples": summary["n_samples"], "dataset_branches": summary["n_branches"],
         "dataset_certified_share": summary.get("certified_share", np.nan),
         "dataset_build_time_s": ds.build_time_s,
-        "run_time_s": time.perf_counter() - t_start,
+        "run_time_s": time.perf_counter() - t_start, "predict_wall_time_s": predict_wall,
     })
     context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": spec.key(),
                "dataset_path": ds.path, "dataset_summary": summary, "training_set": ts.info,
@@ -135,6 +137,28 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                "n_samples": spec.n_samples, "variation": spec.variation}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)
+
+
+def fit_predict(method: Method, name: str, ts) -> tuple[dict, object, float, float]:
+    """``fit`` on the training set, then ``predict`` on the test loads (without their labels and
+    without IPOPT, unless the method is an oracle), each under the contract's checks
+    (:mod:`acopfbench.bench.contract`): (training info, prediction, training s, predict's wall s)."""
+    t0 = time.perf_counter()
+    info = calling(name, "fit", method.fit, ts.train)
+    info = {} if info is None else info
+    if not isinstance(info, dict):
+        from acopfbench.core.errors import MethodContractError
+        raise MethodContractError(f"method {describe(name)} broke the contract: fit returned {type(info).__name__}, "
+                                  "expected a dict (its training info) or None")
+    train_time = time.perf_counter() - t0
+    emit_metrics({"time.train_s": train_time})
+    test = ts.test if method.oracle else inputs_only(ts.test)
+    t0 = time.perf_counter()
+    with contextlib.nullcontext() if method.oracle else no_ipopt(name, "predict"):
+        pred = calling(name, "predict", method.predict, test)
+    predict_wall = time.perf_counter() - t0
+    check_prediction(name, pred, len(ts.test), method.ctx.acopf)
+    return info, pred, train_time, predict_wall
 
 
 def _run_metrics(metrics: dict, info: dict, run_keys: dict) -> dict:

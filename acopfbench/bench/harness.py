@@ -16,7 +16,10 @@ import time
 
 import pandas as pd
 
-from acopfbench.learning.methods.base import Context, Method, Prediction, baseline_start, paired_random_start, solve_columns
+from acopfbench.learning.methods.base import (Context, InstanceRecord, Method, Prediction, baseline_start,
+                                              paired_random_start, solve_columns)
+from acopfbench.bench.contract import calling, describe, inputs_only
+from acopfbench.core.errors import MethodContractError
 from acopfbench.core.progress import Progress, emit_metrics
 
 log = logging.getLogger(__name__)
@@ -38,9 +41,13 @@ def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
     log.info("evaluate %s on %d test loads (final solve + paired baselines %s)", method.name, n,
              ", ".join(baselines) or "none")
     bar = Progress(n, desc=f"solve {method.name}", unit="load", logger=log, bar=progress)
-    for i, r in enumerate(bar.iterate(test.itertuples())):
+    seen = test if getattr(method, "oracle", False) else inputs_only(test)  # what the method's step sees
+    for i, (r, mr) in enumerate(bar.iterate(zip(test.itertuples(), seen.itertuples()))):
         base_starts = {b: baseline_start(nlp, b, ctx.seed, r.sample) for b in baselines}
-        out = method.solve_instance(i, r, pred)
+        out = calling(method.name, f"solve_instance (test load {i})", method.solve_instance, i, mr, pred)
+        if not isinstance(out, InstanceRecord):
+            raise MethodContractError(f"method {describe(method.name)} broke the contract: solve_instance returned "
+                                      f"{type(out).__name__} for test load {i}, expected an InstanceRecord")
         rec = {"instance": i, "sample": int(r.sample), "method": method.name, "f_global": float(r.f_global),
                "inference_time_s": per_inf, **out.columns()}
         for b, st in base_starts.items():

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
 import signal
@@ -43,18 +45,50 @@ def run_name(cfg) -> str:
     return f"{case_label(cfg.case)}-{cfg.method.name}-lf{float(cfg.local_frac):.2f}-s{cfg.seed}"
 
 
-def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Callable[[], None] = lambda: None):
+def config_hash(cfg) -> str:
+    """A digest of the run's resolved configuration, without the keys that do not change its results
+    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``): equal for a rerun of the same job."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    for k in ("tracking", "parallel", "progress"):
+        c.pop(k, None)
+    (c.get("data") or {}).pop("cache_dir", None)
+    return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+def finished_before(tr: Tracker, digest: str):
+    """A FINISHED job run of the tracker's experiment with configuration digest ``digest``, or None."""
+    if not (tr.enabled and tr.client is not None):
+        return None
+    try:
+        runs = tr.client.search_runs([tr.experiment_id], f"tags.`acopfbench.config_hash` = '{digest}' and "
+                                                         "attributes.status = 'FINISHED'", max_results=1)
+    except Exception:
+        return None
+    return runs[0] if runs else None
+
+
+def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Callable[[], None] = lambda: None,
+                overrides: list[str] | None = None):
     """Run ``work()`` (-> :class:`~acopfbench.bench.experiment.RunOutcome`) as one MLflow run: ``check()``
-    first, then the flattened config and the environment as params, metrics as they are produced;
-    ends the run as the module's docstring says.  Returns the metrics, or None for a failed job of
-    a multirun."""
+    first, then the flattened config, the method's package and version and the environment as
+    params, metrics as they are produced; ends the run as the module's docstring says.  Returns the
+    metrics, or None for a failed job of a multirun.  With ``tracking.skip_finished`` a job whose
+    configuration matches a FINISHED run is not run again: that run's metrics are returned.
+    ``overrides``: the job's command-line overrides (tag ``acopfbench.overrides``)."""
     install_signal_handlers()
     name = run_name(cfg)
+    tr = Tracker(cfg.tracking.enabled, cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.artifact_location)
+    digest = config_hash(cfg)
+    done = finished_before(tr, digest) if cfg.tracking.get("skip_finished") else None
+    if done is not None:
+        print(f"[acopfbench] {name}: skipped, finished before as run {done.info.run_id} (tracking.skip_finished=true)")
+        return dict(done.data.metrics)
     log.info("run %s: case=%s method=%s local_frac=%s seed=%s; run directory %s", name, cfg.case, cfg.method.name,
              cfg.local_frac, cfg.seed, run_dir)
-    tr = Tracker(cfg.tracking.enabled, cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.artifact_location)
-    tr.start(run_name=name, tags={**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job"},
-             parent_id=parent_run_id())
+    tags = {**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job", "acopfbench.config_hash": digest}
+    if overrides is not None:
+        tags["acopfbench.overrides"] = " ".join(overrides)
+    tr.start(run_name=name, tags=tags, parent_id=parent_run_id())
     if tr.run_id:
         log.info("tracked in MLflow at %s: experiment %r, run %s", cfg.tracking.uri, cfg.tracking.experiment,
                  tr.run_id)
@@ -64,13 +98,21 @@ def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Calla
             check()
             resolved = OmegaConf.to_container(cfg, resolve=True)
             tr.log_params({**{k: v for k, v in flatten(resolved).items() if not k.startswith("grid")},
-                           **environment()})
+                           **method_provenance(str(cfg.method.name)), **environment()})
             outcome = work()
             check_interrupt()  # a signal swallowed by the last solve
     except BaseException as exc:
         return _failed(exc, tr, name, run_dir, multirun)
     _finished(tr, name, run_dir, cfg, outcome)
     return outcome.metrics
+
+
+def method_provenance(name: str) -> dict:
+    """Params naming who provides the method: ``method_package`` and ``method_package_version``
+    (acopfbench's own for a built-in, the distribution's for a plugin's)."""
+    from acopfbench.learning.methods import method_origin
+    pkg, ver = method_origin(name)
+    return {"method_package": pkg, "method_package_version": ver}
 
 
 def _finished(tr: Tracker, name: str, run_dir: Path, cfg, outcome) -> None:

@@ -38,3 +38,13 @@ class CertificateError(InputError):
 class ReportError(InputError):
     """A report that has nothing to read (no such MLflow experiment or sweep, no runs selected);
     the message says what was looked for and which command makes the runs."""
+
+
+class MethodError(InputError):
+    """A method's own code failed (raised in ``fit``, ``predict`` or its final step) or broke the
+    method contract (``docs/METHOD_CONTRACT.md``: a prediction of the wrong shape, NaN in a start,
+    IPOPT called on a test load); the message names the method and, for a plugin, its package."""
+
+
+class MethodContractError(MethodError):
+    """A method's output that breaks the method contract (checked by the harness)."""

@@ -1,4 +1,6 @@
-"""AC power-flow expressions in polar form, written once for numpy arrays and CasADi symbols.
+"""AC power-flow expressions in polar form, written once for numpy arrays, CasADi symbols and torch
+tensors (batch-first: ``(..., n_bus)``; the label-free learner's loss, through
+:meth:`ACModel.with_arrays`).
 
 For branch ``l`` from bus ``f`` to bus ``t`` with two-port admittances ``y.. = g.. + j b..``
 (:meth:`Network.branch_admittances`) and ``d = va_f - va_t``, the flows into the branch (p.u.) are
@@ -22,6 +24,9 @@ point's constraint excess (:func:`largest_violation`).
 
 from __future__ import annotations
 
+import copy
+import sys
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +38,25 @@ def _is_symbolic(x) -> bool:
     return isinstance(x, (ca.SX, ca.MX))
 
 
+def _is_torch(x) -> bool:
+    """A torch tensor (recognised by its type's module: this module never imports torch)."""
+    return type(x).__module__.startswith("torch")
+
+
+def _lib(*xs):
+    """The array library of the operands: CasADi for a symbol, torch for a tensor, else numpy."""
+    if any(_is_symbolic(x) for x in xs):
+        return ca
+    if any(_is_torch(x) for x in xs):
+        return sys.modules["torch"]
+    return np
+
+
+def _apply(m, v):
+    """``m @ v`` for a matrix ``m`` and a vector ``v``; for torch the batch-first ``v @ m.T``."""
+    return v @ m.T if _is_torch(v) else m @ v
+
+
 def take(v, idx):
     """Entries ``v[idx]`` of a vector as a column of ``len(idx)`` entries, numpy or CasADi.
 
@@ -41,6 +65,8 @@ def take(v, idx):
     wrong shape (the 2-bus WB2 crashed the SOC relaxation with "x is 0x1, while y is 1x0"); this
     always returns an ``(len(idx), 1)`` column for CasADi and a 1-D array for numpy."""
     idx = np.asarray(idx, dtype=int).ravel()
+    if _is_torch(v):
+        return v[..., sys.modules["torch"].as_tensor(idx, device=v.device)]
     if not _is_symbolic(v):
         return v[idx]
     return ca.reshape(v[idx.tolist()], len(idx), 1)
@@ -68,10 +94,28 @@ class ACModel:
         self.cf, self.ct, self.cg = net.incidence()
         self.cft = sp.csr_matrix(self.cf.T)
         self.ctt = sp.csr_matrix(self.ct.T)
+        self.gs, self.bs = net.gs, net.bs
+        self.cost_coef = net.cost
         self._dm = None
 
+    #: the constant arrays of the model (:meth:`with_arrays` converts them)
+    ARRAYS = ("gff", "bff", "gft", "bft", "gtf", "btf", "gtt", "btt", "gs", "bs", "cost_coef")
+    MATRICES = ("cft", "ctt", "cg")
+
+    def with_arrays(self, convert) -> "ACModel":
+        """A copy whose constants are ``convert(a)`` of each numpy array (the incidence matrices
+        dense first): ``convert = lambda a: torch.as_tensor(a, dtype=torch.float64)`` gives the
+        model whose equations take batch-first torch tensors, differentiable by autograd."""
+        twin = copy.copy(self)
+        for name in self.ARRAYS:
+            setattr(twin, name, convert(np.asarray(getattr(self, name), float)))
+        for name in self.MATRICES:
+            setattr(twin, name, convert(np.asarray(getattr(self, name).toarray(), float)))
+        twin._dm = None
+        return twin
+
     def _mats(self, symbolic: bool):
-        if not symbolic:
+        if not symbolic:  # numpy (scipy sparse) or, in a :meth:`with_arrays` copy, the converted ones
             return self.cft, self.ctt, self.cg
         if self._dm is None:
             self._dm = (to_dm(self.cft), to_dm(self.ctt), to_dm(self.cg))
@@ -79,7 +123,7 @@ class ACModel:
 
     def branch_flows(self, vm, va):
         """(pf, qf, pt, qt), each (n_branch,), p.u., for voltages ``vm`` (p.u.) and angles ``va`` (rad)."""
-        lib = ca if _is_symbolic(vm) or _is_symbolic(va) else np
+        lib = _lib(vm, va)
         f, t = self.net.f_bus, self.net.t_bus
         vf, vt = take(vm, f), take(vm, t)
         d = take(va, f) - take(va, t)
@@ -96,15 +140,15 @@ class ACModel:
         symbolic = _is_symbolic(vm) or _is_symbolic(va)
         cft, ctt, _ = self._mats(symbolic)
         pf, qf, pt, qt = flows if flows is not None else self.branch_flows(vm, va)
-        p = cft @ pf + ctt @ pt + self.net.gs * vm**2
-        q = cft @ qf + ctt @ qt - self.net.bs * vm**2
+        p = _apply(cft, pf) + _apply(ctt, pt) + self.gs * vm**2
+        q = _apply(cft, qf) + _apply(ctt, qt) - self.bs * vm**2
         return p, q
 
     def gen_injections(self, pg, qg):
         """Generator output summed per bus, (n_bus,) each."""
         symbolic = _is_symbolic(pg) or _is_symbolic(qg)
         _, _, cg = self._mats(symbolic)
-        return cg @ pg, cg @ qg
+        return _apply(cg, pg), _apply(cg, qg)
 
     def balance(self, vm, va, pg, qg, pd, qd, flows=None):
         """Power-balance residuals (gp, gq) = (P(V) + pd - Cg pg, Q(V) + qd - Cg qg), eq. 1b-1c."""
@@ -114,6 +158,8 @@ class ACModel:
 
     def cost(self, pg):
         """Total generation cost sum_g c_g(pg_g) ($/h), polynomial in p.u. output (eq. 1a)."""
+        if _is_torch(pg):  # batch-first: one cost per row
+            return sum(self.cost_coef[:, k] * pg**k for k in range(self.cost_coef.shape[1])).sum(-1)
         if not _is_symbolic(pg):
             return self.net.total_cost(pg)
         return cost_expression(self.net.cost, pg)

@@ -1,17 +1,24 @@
-"""The contract between a method and the harness (:func:`acopfbench.bench.harness.evaluate`).
+"""The contract between a method and the harness (:func:`acopfbench.bench.harness.evaluate`);
+the one-page version for plugin authors is ``docs/METHOD_CONTRACT.md``.
 
 A method is built with its parameters and the run's :class:`Context`, then
 
 1. ``fit(train)`` trains it on the training set and returns its training info (numbers become
    ``train_<key>`` metrics, ``curves`` the training curves);
 2. ``predict(test)`` makes its prediction for every test load at once (timed: the per-load
-   inference time) and returns a :class:`Prediction`;
+   inference time) and returns a :class:`Prediction`.  ``test`` holds the test loads only
+   (``sample``, ``pd``, ``qd``: no label), and IPOPT may not be called here; an ``oracle`` method
+   is exempt from both.  The harness checks the prediction before any test load is solved
+   (:func:`acopfbench.bench.contract.check_prediction`): one start per load, each ``None`` or a
+   :class:`Start` of the problem's dimensions without NaN or inf, else the run fails;
 3. ``solve_instance(i, row, pred)`` runs its final step on test load ``i`` and returns one
    :class:`InstanceRecord`.  The default solves the ACOPF from the predicted start
-   ``pred.starts[i]`` with the run's IPOPT options; a missing start, or one holding NaN or inf,
-   never reaches IPOPT: the load is solved from the flat start instead and counted as a fallback.
-   A method whose final step is something else overrides it (``iterative``: several solves;
-   ``baker2020``: a power flow, no ACOPF).
+   ``pred.starts[i]`` with the run's IPOPT options; a missing start (``None``) is solved from the
+   flat start instead and counted as a fallback.  A method whose final step is something else
+   overrides it (``iterative``: several solves; ``baker2020``: a power flow, no ACOPF).
+
+An exception raised in any of them fails the run with a message naming the method
+(:class:`acopfbench.core.errors.MethodError`).
 
 ``kind`` says what the final step is and so which metrics describe the method
 (:data:`acopfbench.bench.metrics.KINDS`): ``"acopf"`` (an ACOPF solve, the default) or
@@ -142,6 +149,8 @@ class Method:
 
     name = "method"
     kind = "acopf"  # the final step: which metrics describe the method (acopfbench.bench.metrics.KINDS)
+    oracle = False  # True: reads the test labels and may solve test loads in predict (a bound, not a method)
+    param_defaults: dict | None = None  # a plugin's parameters (method.params) and their defaults; None: unchecked
     curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
 
     def __init__(self, params: dict, ctx: Context):
@@ -158,7 +167,9 @@ class Method:
 
     def solve_instance(self, i: int, row, pred: Prediction) -> InstanceRecord:
         """The ACOPF of test load ``row`` from ``pred.starts[i]`` with the run's IPOPT options (the
-        start may add options of its own); no start, or one holding NaN or inf: the flat start."""
+        start may add options of its own); no start (``None``): the flat start, counted as a
+        fallback (the harness has refused a start holding NaN or inf before; one that reaches here
+        is treated as missing)."""
         nlp = self.ctx.acopf
         st = pred.starts[i]
         if st is not None:

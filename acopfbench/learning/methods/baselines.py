@@ -87,6 +87,7 @@ class OracleStart(Method):
     an oracle is free by definition)."""
 
     name = "oracle"
+    oracle = True  # reads the test labels and re-solves each test load in predict
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         from acopfbench.opf.acopf import NEAR_START_OPTIONS

@@ -19,6 +19,7 @@ from acopfbench.learning.methods.base import Method, Prediction
 
 class LabelOracle(Method):
     name = "oracle_label"
+    oracle = True  # reads the test labels
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         nlp = self.ctx.acopf
