@@ -130,3 +130,46 @@ def pypower_runopf(ppc: dict, start_from_case: bool = False, **ppopt) -> dict:
 
     with _pypower_patched(start_from_case):
         return runopf(ppc, ppoption(VERBOSE=0, OUT_ALL=0, **ppopt))
+
+
+# ------------------------------------------------------------------------------------------------
+# method plugins without pip: a package and its distribution metadata (METADATA, entry_points.txt)
+# on a folder that goes on sys.path / PYTHONPATH, which importlib.metadata reads as an installed
+# distribution (the slow test of tests/test_example_plugin.py installs the example with pip instead)
+# ------------------------------------------------------------------------------------------------
+
+EXAMPLE_PLUGIN = REPO / "examples" / "acopfbench-nn"
+BROKEN_PLUGIN = REPO / "tests" / "plugins" / "acopfbench_broken"
+
+
+def fake_install(root: Path, dist: str, version: str, package: Path, entry_points: dict[str, str]) -> Path:
+    """Make ``root`` hold ``package`` (a copy) and the metadata of distribution ``dist`` ``version``
+    registering ``entry_points`` (method name -> ``module:Class``) in ``acopfbench.methods``."""
+    import shutil
+    root.mkdir(parents=True, exist_ok=True)
+    dest = root / package.name
+    if not dest.exists():
+        shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__"))
+    info = root / f"{dist.replace('-', '_')}-{version}.dist-info"
+    info.mkdir(exist_ok=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
+    lines = "".join(f"{k} = {v}\n" for k, v in entry_points.items())
+    (info / "entry_points.txt").write_text(f"[acopfbench.methods]\n{lines}")
+    return root
+
+
+@pytest.fixture(scope="session")
+def broken_plugin(tmp_path_factory) -> Path:
+    """A folder holding the test plugin ``acopfbench-broken`` 0.3.0 (tests/plugins/acopfbench_broken)."""
+    import ast
+    src = (BROKEN_PLUGIN / "__init__.py").read_text()
+    eps = ast.literal_eval(src.split("ENTRY_POINTS = ", 1)[1].strip())  # read, not imported
+    return fake_install(tmp_path_factory.getbasetemp() / "plugin-broken", "acopfbench-broken", "0.3.0", BROKEN_PLUGIN,
+                        {k: f"acopfbench_broken:{v}" for k, v in eps.items()})
+
+
+@pytest.fixture(scope="session")
+def nn_plugin(tmp_path_factory) -> Path:
+    """A folder holding the example plugin ``acopfbench-nn`` 0.1.0 (examples/acopfbench-nn)."""
+    return fake_install(tmp_path_factory.getbasetemp() / "plugin-nn", "acopfbench-nn", "0.1.0",
+                        EXAMPLE_PLUGIN / "acopfbench_nn", {"nearest_neighbour": "acopfbench_nn.method:NearestNeighbour"})

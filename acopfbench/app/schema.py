@@ -126,6 +126,8 @@ class ReportSettings:
     n_boot: int = 1000  # bootstrap replicates of each interval over seeds and test loads (acopfbench/reporting/intervals.py)
     level: float = 0.95  # the intervals' confidence level
     boot_seed: int = 0  # seed of the bootstrap (the report is reproducible from the same runs)
+    kind: str = "all"  # all | paper (REPORT.md and its figures) | leaderboard (LEADERBOARD.md and its figure)
+    min_seeds: int = 5  # the leaderboard marks a cell with fewer seeds, and lists it as missing
 
 
 @dataclass

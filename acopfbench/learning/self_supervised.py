@@ -18,7 +18,8 @@ those of the ACOPF (:class:`acopfbench.opf.formulation.ACModel`, torch twin).
   outer rounds trains the primal network on ``L_rho`` with the dual network fixed, then the dual
   network on the first-order update ``lam + rho h(x)``, ``max(0, mu + rho g+(x))`` at the primal
   network's points; ``rho`` is multiplied by ``rho_growth`` (up to ``rho_max``) after a round whose
-  largest violation did not fall below ``tau`` times the last one's.
+  largest violation did not fall below ``tau`` times the last one's, and the primal network's
+  learning rate by ``lr_decay`` after every round.
 * ``loss="penalty"``: no dual network (``lam = mu = 0``): the quadratic penalty alone, ``rho``
   grown the same way.
 
@@ -53,6 +54,7 @@ class SelfSupervisedConfig:
     rho_growth: float = 2.0
     rho_max: float = 1e4
     tau: float = 0.8  # a round must cut the largest violation below tau x the last one's, else rho grows
+    lr_decay: float = 1.0  # the primal network's learning rate x this after each round (1: constant)
 
 
 def share_dispatch(net) -> np.ndarray:
@@ -253,6 +255,8 @@ class SelfSupervisedOPF:
             if worst > s.tau * last:
                 rho = min(rho * s.rho_growth, s.rho_max)
             last = min(last, worst)
+            for group in opt.param_groups:
+                group["lr"] *= s.lr_decay
         self.primal.eval()
         hist.best_epoch = len(hist.train_loss) - 1
         hist.time_s = time.perf_counter() - t0

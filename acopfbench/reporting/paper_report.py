@@ -37,7 +37,8 @@ log = logging.getLogger(__name__)
 
 def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
     """One row per FINISHED child run, the latest per case, method, local_frac and seed: params
-    case/method/local_frac/seed, all metrics, run id, dir."""
+    case/method/local_frac/seed, the method's package and version (a plugin's, or acopfbench's),
+    the job's command-line overrides (where logged), all metrics, run id, dir."""
     client, exp_id = open_experiment(uri, experiment, "run some experiments first")
     runs = client.search_runs([exp_id], max_results=50000)
     parents = set(sweep_ids(runs, sweep, f"experiment {experiment!r}"))
@@ -54,6 +55,9 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
                      "case": _case_name(p.get("case", "")), "method": method_label(p),
                      "local_frac": float(p.get("local_frac", "nan")), "seed": _seed(p.get("seed")),
                      "n_samples": p.get("n_samples"), "output_map": p.get("method.output_map"),
+                     "package": p.get("method_package", "acopfbench"),
+                     "package_version": p.get("method_package_version", p.get("package_version")),
+                     "overrides": r.data.tags.get("acopfbench.overrides"),
                      "artifact_uri": r.info.artifact_uri,
                      "run_dir": r.data.tags.get("run_dir"), **r.data.metrics})
     keys = ["case", "method", "local_frac", "seed"]
@@ -279,3 +283,22 @@ def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None =
     log.info("report: %d runs, %d points (seeds per point: %s) -> %s", len(runs), len(points), n_seeds, rep)
     return {"runs": int(len(runs)), "points": int(len(points)), "seeds_per_point": n_seeds,
             "figures": [f for f in figures if f.endswith(".png")], "report": str(rep), "logged_to": logged}
+
+
+def generate_leaderboard(uri: str, experiment: str, out_dir: str | Path, command: str, sweep: str | None = None,
+                         n_boot: int = 1000, level: float = 0.95, boot_seed: int = 0, min_seeds: int = 5) -> dict:
+    """``LEADERBOARD.md``, ``leaderboard.csv`` and ``fig_leaderboard`` in ``out_dir`` from the
+    tracked runs (:mod:`acopfbench.reporting.leaderboard`); ``command`` is the one written at its
+    top (the command that regenerates it)."""
+    from acopfbench.reporting import leaderboard
+    from acopfbench.reporting.leaderboard_figure import fig_leaderboard
+    out = Path(out_dir)
+    runs = load_runs(uri, experiment, sweep)
+    lb = leaderboard.build(runs, lambda r: instances(r, uri), command, n_boot=n_boot, seed=boot_seed, level=level,
+                           min_seeds=min_seeds)
+    figs = fig_leaderboard(lb, out) if len(lb.points) else []
+    files = leaderboard.write(lb, out, figs)
+    gaps = sum(len(leaderboard.missing(lb, lf)) for lf in set(lb.points.local_frac)) if len(lb.points) else 0
+    log.info("leaderboard: %d runs, %d cells, %d missing -> %s", len(runs), len(lb.points), gaps, out / "LEADERBOARD.md")
+    return {"runs": int(len(runs)), "cells": int(len(lb.points)), "missing": int(gaps),
+            "report": str(out / "LEADERBOARD.md"), "files": files}

@@ -1,0 +1,1 @@
+name: calls_ipopt

@@ -1,0 +1,1 @@
+name: nan_start

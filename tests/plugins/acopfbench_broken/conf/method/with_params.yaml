@@ -1,0 +1,3 @@
+name: with_params
+params:
+  k: 2
