@@ -175,7 +175,7 @@ def _cli(tmp: Path, *overrides: str, env: dict | None = None, timeout: float = 1
 @pytest.mark.parametrize("override, words", [
     ("data.n_sample=3", ("data.n_sample",)),
     ("local_frac=abc", ("local_frac", "abc")),
-    ("method=nope", ("method/nope",)),
+    ("method=nope", ("unknown method 'nope'", "known methods: baker2020")),  # refused before Hydra composes
 ])
 def test_cli_bad_override_exits_before_any_solve(tmp_path, override, words):
     out = _cli(tmp_path, override)

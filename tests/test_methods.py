@@ -191,14 +191,16 @@ class _HalfNaN(Method):
         return Prediction(starts=starts, inference_time_s=0.0)
 
 
-def test_start_holding_nan_never_reaches_ipopt(cache_dir, tmp_path_factory, monkeypatch):
-    """harness.py: 'a start holding NaN or inf never reaches IPOPT: that instance falls back to
-    the flat start and is counted' -- also when a method hands over a Start (not None)."""
+def test_start_holding_nan_fails_the_run_before_any_solve(cache_dir, tmp_path_factory, monkeypatch):
+    """A Start holding NaN breaks the method contract (docs/METHOD_CONTRACT.md): the run fails,
+    naming the method and the load, before IPOPT sees any start; ``None`` is the way to say "no
+    start for this load" (solved from flat and counted, as the NaN network above)."""
+    from acopfbench.core.errors import MethodContractError
     monkeypatch.setitem(methods_pkg.METHODS, "half_nan", _HalfNaN)
     cfg = make_cfg(cache_dir, "method.name=half_nan", n_samples=100)
-    m, run_dir = run_in(tmp_path_factory, "half_nan", cfg)
-    assert m["fallback_count"] == 5
-    assert m["convergence_rate"] == 1.0
+    with pytest.raises(MethodContractError, match=r"method 'half_nan' broke the contract: the start of test load 0 "
+                                                  r"has NaN or inf in x0 \(positions \[0\]\)"):
+        run_in(tmp_path_factory, "half_nan", cfg)
 
 
 class _HalfCapped(Method):
@@ -286,6 +288,7 @@ def test_unknown_case_fails_a_run(cache_dir, tmp_path_factory):
 @pytest.mark.parametrize("method, extra", [
     ("flat", ()), ("random", ()), ("regression", ()), ("oracle", ()), ("oracle", ("method.dual=false",)),
     ("iterative", ()), ("lagrangian_relabel", ()), ("lagrangian_relabel", ("method.dual=true",)),
+    ("label_free", ("method.epochs=20",)),
 ])
 def test_method_runs_with_finite_metrics(cache_dir, tmp_path_factory, method, extra):
     m, run_dir = run_in(tmp_path_factory, method, make_cfg(cache_dir, f"method={method}", *extra,
