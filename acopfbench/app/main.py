@@ -80,7 +80,7 @@ def main(cfg: DictConfig):
     from acopfbench.bench.tracked_job import tracked_run
     try:
         metrics = tracked_run(cfg, run_dir, multirun, work=lambda: run_job(cfg, run_dir, progress=cfg.progress),
-                              check=check)
+                              check=check, overrides=list(hc.overrides.task))
     except InputError:
         raise SystemExit(EXIT_INPUT_ERROR) from None  # tracked_run printed the one line
 
@@ -88,11 +88,15 @@ def main(cfg: DictConfig):
 
 
 def cli() -> None:
-    """The ``acopfbench`` console script; a multirun with a job that did not finish exits with
-    status 1 after its summary (:data:`EXIT_SWEEP_FAILED`)."""
+    """The ``acopfbench`` console script: a ``method=`` override naming no known method (built in
+    or from an installed plugin) ends it with status 2 and the list of known methods, before Hydra
+    composes anything; a multirun with a job that did not finish exits with status 1 after its
+    summary (:data:`EXIT_SWEEP_FAILED`)."""
     import sys
 
+    from acopfbench.app.method_check import check_method_overrides
     from acopfbench.tracking.sweep_parent import last_sweep
+    run_entry(lambda: check_method_overrides(sys.argv[1:]), "acopfbench")
     run_entry(main, "acopfbench", RunConfig)
     outcome = last_sweep()
     if outcome is not None and outcome.unfinished:

@@ -32,27 +32,42 @@ PARAMS: dict[str, dict] = {
                       "n_components": partial(checks.integer, lo=1),
                       "start_options": partial(checks.choice, options=REGRESSION_PD_PRESETS)},
     "oracle_label": {"dual": checks.boolean},
+    "label_free": {"loss": partial(checks.choice, options=("primal_dual", "penalty")),
+                   "rounds": partial(checks.integer, lo=1), "rho": partial(checks.number, lo=0, lo_open=True),
+                   "rho_growth": partial(checks.number, lo=1), "epochs": partial(checks.integer, lo=1),
+                   "batch_size": partial(checks.integer, lo=1)},
 }
+
+#: Settings every method's group may carry (a plugin's own parameters, checked by its class).
+COMMON = ("params",)
 
 
 class UnknownMethodError(ConfigError):
     pass
 
 
-def method_checks(name) -> dict:
-    """The settings checks of method ``name`` (:class:`UnknownMethodError` for no such method)."""
-    if name not in PARAMS:
-        raise UnknownMethodError(f"method.name={name!r}: unknown method; valid: {', '.join(sorted(PARAMS))}"
-                                 f"{checks.nearest_hint(str(name), PARAMS)}")
-    return PARAMS[name]
+def method_checks(name) -> dict | None:
+    """The settings checks of method ``name``; None for a method of an installed plugin (its class
+    checks its own parameters); :class:`UnknownMethodError` for no such method."""
+    if name in PARAMS:
+        return PARAMS[name]
+    from acopfbench.core.plugins import plugin_methods
+    plugins = plugin_methods()
+    if name in plugins:
+        return None
+    known = sorted(PARAMS) + sorted(plugins)
+    raise UnknownMethodError(f"method.name={name!r}: unknown method; valid: {', '.join(known)}"
+                             f"{checks.nearest_hint(str(name), known)}")
 
 
 def check_params(name: str, params: Mapping, key: str = "method") -> None:
     """Refuse, before any work, a ``method.*`` setting that method ``name`` does not read or a value
     its check refuses (:class:`ConfigError` naming the key); unset (None) settings are skipped."""
     known = method_checks(name)
+    if known is None:
+        return
     for k, v in params.items():
-        if k == "name" or v is None:
+        if k == "name" or k in COMMON or v is None or v == {}:
             continue
         if k not in known:
             raise ConfigError(f"{key}.{k}={v!r}: not a setting of method={name} "
