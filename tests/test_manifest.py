@@ -21,13 +21,15 @@ def entry(k: int) -> dict:
 
 
 def test_3000_files_recorded_in_under_5_s(tmp_path):
+    """Timed in CPU time (user + system), so that the other jobs of a shared machine do not decide it;
+    the wall time on an unloaded machine: benchmarks/bench_manifest.py (README, "Benchmarks")."""
     store = DatasetStore(tmp_path)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(3000):
         store._record(f"shard-{k:05d}.samples.parquet", entry(k))
         assert store.manifest()[f"shard-{k:05d}.samples.parquet"] == entry(k)  # read between writes, as a build
-    seconds = time.perf_counter() - t0
-    assert seconds < 5, f"3000 manifest records took {seconds:.1f} s"
+    seconds = time.process_time() - t0
+    assert seconds < 5, f"3000 manifest records took {seconds:.1f} s of CPU time"
     assert DatasetStore(tmp_path).manifest() == {f"shard-{k:05d}.samples.parquet": entry(k) for k in range(3000)}
     assert (tmp_path / MANIFEST).exists()  # the journal has been folded in as it grew
 
