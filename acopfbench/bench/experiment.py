@@ -89,8 +89,9 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "dataset_build_time_s": ds.build_time_s,
         "run_time_s": time.perf_counter() - t_start,
     })
-    context = {"case": net.name, "network_fingerprint": net.fingerprint(), "dataset_key": ds.meta.get("key", spec.key()),
-               "dataset_path": ds.path, "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
+    context = {"case": net.name, "network_fingerprint": net.fingerprint(),
+               "dataset_key": ds.meta.get("key", spec.key()), "dataset_path": ds.path,
+               "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
                "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"]["variation"]}
     _write_results(run_dir, df, info, method.models, metrics, context)

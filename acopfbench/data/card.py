@@ -64,10 +64,11 @@ def _json(obj) -> str:
 def intro(info: dict) -> str:
     c = info["content"]
     n_opt = len(info["discovery"].get("branches", []))
+    v = c["sampler"]["variation"]
     return f"""# {info['pretty_name']}
 
 Labelled AC optimal power flow (ACOPF) solutions of the network `{info['network']['file']}` at
-{info['counts']['samples_total']} sampled loads (per-bus factor U(1 - {c['sampler']['variation']}, 1 + {c['sampler']['variation']})),
+{info['counts']['samples_total']} sampled loads (per-bus factor U(1 - {v}, 1 + {v})),
 made by [acopfbench](#citation). For every load, each of the {n_opt} local optima found at nominal load (a *branch*) is
 continued to that load by IPOPT; the cheapest successful solution is the **global** label, the others are **local**
 labels, each proved suboptimal, and the global label carries a lower bound from a convex relaxation
@@ -141,7 +142,8 @@ def recipe_section(info: dict) -> str:
     sp = info["splits"]
     return ("## Rebuilding a training set\n\nacopfbench trains on one row per training sample: the global label, "
             "or for exactly `round(local_frac * n_train)` samples (drawn with the seed) the worst local one. "
-            "This pandas recipe rebuilds that training set row for row (`training_set(..., local_choice=\"worst\")`):\n\n"
+            "This pandas recipe rebuilds that training set row for row "
+            "(`training_set(..., local_choice=\"worst\")`):\n\n"
             + RECIPE.format(seed=sp["seed"], n_labelled=sp["n_labelled"]))
 
 
@@ -160,13 +162,14 @@ def schema_section(columns: dict, dims: dict) -> str:
 
 def layout_section(info: dict) -> str:
     lay, d = info["layout"], info["dims"]
+    nb, ng = d["n_bus"], d["n_gen"]
     return f"""## Index layout and sign conventions
 
 - Buses are in internal order: entry `i` of `pd`, `qd`, `vm`, `va`, `lam_p`, `lam_q` is external bus
   `bus_ids[i]` = {lay['bus_ids']} (the bus table's rows, in service). Generators are the gen table's in-service
   rows {lay['gen_rows']} (0-based) in that order, at buses {lay['gen_bus_ids']}.
-- `x` = [va (0 .. {d['n_bus'] - 1}), vm ({d['n_bus']} .. {2 * d['n_bus'] - 1}), pg ({2 * d['n_bus']} .. {2 * d['n_bus'] + d['n_gen'] - 1}),
-  qg ({2 * d['n_bus'] + d['n_gen']} .. {d['nx'] - 1})]; `lam_x` has the same layout.
+- `x` = [va (0 .. {nb - 1}), vm ({nb} .. {2 * nb - 1}), pg ({2 * nb} .. {2 * nb + ng - 1}),
+  qg ({2 * nb + ng} .. {d['nx'] - 1})]; `lam_x` has the same layout.
 - `lam_g` = [P balance (n_bus) = `lam_p`, Q balance (n_bus) = `lam_q`, from-end flow limits |S_f|^2 <= rate_a^2
   ({d['n_lim']} rows: branches {lay['flow_limited']}), to-end flow limits ({d['n_lim']}, the same branches),
   angle-difference limits ({d['n_ang']} rows: branches {lay['angle_limited']})]; branches are the branch table's
@@ -185,17 +188,20 @@ def provenance_section(info: dict) -> str:
     build = sw.get("build") or {}
     rows = [
         ("network file", f"`{net['file']}`, SHA-256 `{net['sha256']}`"),
-        ("network fingerprint", f"`{net['fingerprint']}` (SHA-256 of the problem's arrays, acopfbench `Network.fingerprint`)"),
+        ("network fingerprint",
+         f"`{net['fingerprint']}` (SHA-256 of the problem's arrays, acopfbench `Network.fingerprint`)"),
         ("network source", net["source"]), ("modifications", net["modification"]),
         ("statements applied by the reader", "; ".join(f"`{s}`" for s in net["statements_applied"]) or "none"),
-        ("dataset key", f"`{info['key']}` (SHA-256 of the content settings below; acopfbench's cache folder `{info['case']}-{info['key']}`)"),
+        ("dataset key", f"`{info['key']}` (SHA-256 of the content settings below; acopfbench's cache folder "
+                        f"`{info['case']}-{info['key']}`)"),
         ("Lagrangian variants", "; ".join(f"`{v}` key `{d['key']}`, settings {_json(d.get('settings', {}))}"
                                           for v, d in info["variants"].items()) or "none"),
         ("created", info["created"] + " (the labels' build)"),
         ("sampler", _json(c["sampler"])),
         ("IPOPT options (every ACOPF solve)", _json(c["acopf_options"])),
         ("warm-start options (continuation)", _json(c["warm_options"])),
-        ("certificate", f"`{c['certificate']}`, relaxation {_json(c['relaxation'])}; certified when gap <= {info['certified_gap']}"),
+        ("certificate", f"`{c['certificate']}`, relaxation {_json(c['relaxation'])}; certified when gap <= "
+                        f"{info['certified_gap']}"),
         ("discovery settings", _json(c["discovery"])),
         ("discovery result", f"{disc.get('starts', '?')} starts, {disc.get('converged', '?')} converged, "
                              f"{len(disc.get('branches', []))} optima: {optima}"),

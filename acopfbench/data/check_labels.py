@@ -114,19 +114,23 @@ def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
     glob = solutions[solutions.label == "global"]
     for s, n in glob.groupby("sample").size().items():
         if n > 1:
-            out.append(f"sample {s}: {n} global labels ({', '.join(_where(r) for r in glob[glob['sample'] == s].itertuples())})")
+            rows = ", ".join(_where(r) for r in glob[glob["sample"] == s].itertuples())
+            out.append(f"sample {s}: {n} global labels ({rows})")
     g = glob.drop_duplicates("sample").set_index("sample")
     for r in samples.itertuples():
         has = r.sample in g.index
         want = int(g.at[r.sample, "branch"]) if has else -1
         if int(r.global_branch) != want:
-            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): global_branch {r.global_branch}, its global row is branch {want}")
+            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): global_branch {r.global_branch}, "
+                       f"its global row is branch {want}")
         elif has and abs(r.f_global - g.at[r.sample, "objective"]) > RTOL * abs(r.f_global):
-            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): f_global {r.f_global} differs from its global row's objective")
+            out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): f_global {r.f_global} differs from "
+                       f"its global row's objective")
     for r in solutions[solutions.label == "local"].itertuples():
         fg = g.at[r.sample, "objective"] if r.sample in g.index else float("nan")
         if not r.objective > fg:
-            out.append(f"{_where(r)}: local objective {r.objective:.6f} $/h is not above its sample's global {fg:.6f} $/h")
+            out.append(f"{_where(r)}: local objective {r.objective:.6f} $/h is not above its sample's global "
+                       f"{fg:.6f} $/h")
         if "suboptimality_at_least" in solutions:
             lo = r.suboptimality_at_least
             if not lo > 0:

@@ -71,28 +71,38 @@ def _c(name, dtype, unit, description, length=None) -> Column:
     return Column(name, dtype, unit, description, length)
 
 
-_SAMPLE = "Load sample index k: the per-bus load factors are numpy.random.default_rng([sampler seed, k]).uniform(1 - v, 1 + v, n_bus), the same factor on pd and qd of a bus."
-_SPLIT = "train, validation, test (as acopfbench's training_set draws them for the card's seed and test_frac; validation is the training rows the models hold out for early stopping) or no_global (no global label)."
 
 SAMPLES = (
-    _c("sample", "int64", "-", _SAMPLE),
-    _c("split", "string", "-", "Split of the sample: " + _SPLIT),
+    _c("sample", "int64", "-", "Load sample index k: the per-bus load factors are numpy.random.default_rng([sampler "
+       "seed, k]).uniform(1 - v, 1 + v, n_bus), the same factor on pd and qd of a bus."),
+    _c("split", "string", "-", "Split of the sample: train, validation, test (as acopfbench's training_set draws them "
+       "for the card's seed and test_frac; validation is the training rows the models hold out for early stopping) "
+       "or no_global (no global label)."),
     _c("draw", "int64", "-", "Position of the sample in the seeded permutation of the samples with a global label: "
-       "test holds draws 0 .. n_test - 1, train and validation the rest (their order is the training set's row order); -1 in no_global."),
+       "test holds draws 0 .. n_test - 1, train and validation the rest (their order is the training set's row "
+       "order); -1 in no_global."),
     _c("pd", "float64", PU, "Active load of each bus (internal bus order).", "n_bus"),
     _c("qd", "float64", PU, "Reactive load of each bus (internal bus order).", "n_bus"),
-    _c("br_status", "int8", "-", "1 where the row of the network file's branch table is in service (all rows in this version).", "n_branch_file"),
-    _c("gen_status", "int8", "-", "1 where the row of the network file's gen table is in service (all rows in this version).", "n_gen_file"),
+    _c("br_status", "int8", "-", "1 where the row of the network file's branch table is in service (all rows in this "
+       "version).", "n_branch_file"),
+    _c("gen_status", "int8", "-", "1 where the row of the network file's gen table is in service (all rows in this "
+       "version).", "n_gen_file"),
     _c("n_ok", "int64", "-", "Number of branches (nominal optima continued to this load) with status ok."),
-    _c("global_branch", "int64", "-", "Branch of the global label (the cheapest ok solution); -1 where the nominal global branch 0 is not ok, so that no label of the sample is called global."),
+    _c("global_branch", "int64", "-", "Branch of the global label (the cheapest ok solution); -1 where the nominal "
+       "global branch 0 is not ok, so that no label of the sample is called global."),
     _c("f_global", "float64", "$/h", "Objective of the global label; NaN without one."),
 )
 CERTIFICATE = (
-    _c("lower_bound", "float64", "$/h", "Lower bound on the ACOPF's optimum at this load from the relaxation cert_relaxation (rigorous where cert_rigorous); NaN where none was obtained."),
-    _c("gap", "float64", "1", "(f_global - lower_bound) / f_global: the global label's optimality gap, proved where cert_rigorous."),
-    _c("certified", "bool", "-", "gap <= certified_gap (the card's threshold, 1e-4): the global label is globally optimal to that relative tolerance."),
-    _c("cert_relaxation", "string", "-", "soc (Jabr SOC) or sdp (chordal SDP), each bound proved from the conic dual in exact arithmetic; soc_ipopt: the legacy IPOPT SOC objective (not rigorous)."),
-    _c("cert_rigorous", "bool", "-", "Whether lower_bound is proved (soc, sdp) rather than a solver's approximate optimum (soc_ipopt)."),
+    _c("lower_bound", "float64", "$/h", "Lower bound on the ACOPF's optimum at this load from the relaxation "
+       "cert_relaxation (rigorous where cert_rigorous); NaN where none was obtained."),
+    _c("gap", "float64", "1", "(f_global - lower_bound) / f_global: the global label's optimality gap, proved where "
+       "cert_rigorous."),
+    _c("certified", "bool", "-", "gap <= certified_gap (the card's threshold, 1e-4): the global label is globally "
+       "optimal to that relative tolerance."),
+    _c("cert_relaxation", "string", "-", "soc (Jabr SOC) or sdp (chordal SDP), each bound proved from the conic dual "
+       "in exact arithmetic; soc_ipopt: the legacy IPOPT SOC objective (not rigorous)."),
+    _c("cert_rigorous", "bool", "-", "Whether lower_bound is proved (soc, sdp) rather than a solver's approximate "
+       "optimum (soc_ipopt)."),
     _c("cert_status", "string", "-", "The relaxation solver's status."),
     _c("cert_time_s", "float64", "s", "Time of the relaxation's solve plus its proof."),
 )
@@ -101,20 +111,25 @@ LEGACY_CERTIFICATE = (
     _c("soc_time_s", "float64", "s", "Legacy bound: its solve time (as cert_time_s)."),
 )
 
-_LAM_P = ("Multiplier of the active power balance P_i(V) + pd_i - sum of pg at bus i = 0 in the Lagrangian f + lam_g'g + lam_x'x: "
-          "positive where more load costs more; the LMP in $/MWh (MATPOWER's LAM_P) is lam_p / baseMVA.")
+_LAM_P = ("Multiplier of the active power balance P_i(V) + pd_i - sum of pg at bus i = 0 in the Lagrangian "
+          "f + lam_g'g + lam_x'x: positive where more load costs more; the LMP in $/MWh (MATPOWER's LAM_P) is "
+          "lam_p / baseMVA.")
 _STATE = "NaN-padded where the solve returned none."
 
 SOLUTIONS = (
     _c("sample", "int64", "-", "Sample of the row (samples.sample)."),
     _c("split", "string", "-", "Split of the row's sample (samples.split)."),
     _c("branch", "int64", "-", "Nominal optimum continued to this load (branches.branch; 0 is the nominal global)."),
-    _c("status", "string", "-", "ok; failed (IPOPT did not reach a feasible point, see ipopt_status); merged_with_<j> (the same KKT point "
-       "as cheaper branch j: the branch vanished); landed_on_branch_<j> (a retry reached branch j's point, not its own)."),
+    _c("status", "string", "-", "ok; failed (IPOPT did not reach a feasible point, see ipopt_status); merged_with_<j> "
+       "(the same KKT point as cheaper branch j: the branch vanished); landed_on_branch_<j> (a retry reached branch "
+       "j's point, not its own)."),
     _c("ipopt_status", "string", "-", "IPOPT's return status."),
-    _c("success", "bool", "-", "IPOPT converged to a point feasible to 1e-5 p.u. (FEASIBILITY_TOL; before the merge and landing checks)."),
-    _c("attempt", "string", "-", "Start of the solve: warm (primal-dual continuation from the branch's nominal optimum), primal (its nominal voltages) or flat (branch 0 only)."),
-    _c("label", "string", "-", "global (the sample's cheapest ok solution), local (another ok solution: proved suboptimal), none (not ok, or the sample has no global label)."),
+    _c("success", "bool", "-", "IPOPT converged to a point feasible to 1e-5 p.u. (FEASIBILITY_TOL; before the merge "
+       "and landing checks)."),
+    _c("attempt", "string", "-", "Start of the solve: warm (primal-dual continuation from the branch's nominal "
+       "optimum), primal (its nominal voltages) or flat (branch 0 only)."),
+    _c("label", "string", "-", "global (the sample's cheapest ok solution), local (another ok solution: proved "
+       "suboptimal), none (not ok, or the sample has no global label)."),
     _c("objective", "float64", "$/h", "Generation cost at the returned point; NaN where the point is not finite."),
     _c("iterations", "int64", "-", "IPOPT iterations."),
     _c("solve_time_s", "float64", "s", "IPOPT's own wall time."),
@@ -125,14 +140,19 @@ SOLUTIONS = (
     _c("qg", "float64", PU, "Reactive output of each generator.", "n_gen"),
     _c("lam_p", "float64", PER_PU, _LAM_P, "n_bus"),
     _c("lam_q", "float64", PER_PU, "Multiplier of the reactive power balance (sign as lam_p).", "n_bus"),
-    _c("x", "float64", "rad, p.u.", "Full primal point [va (n_bus), vm (n_bus), pg (n_gen), qg (n_gen)] (layout x in the card); " + _STATE, "nx"),
-    _c("lam_g", "float64", PER_PU, "Constraint multipliers [lam_p (n_bus), lam_q (n_bus), from-end flow limits (n_lim), to-end flow limits "
-       "(n_lim), angle-difference limits (n_ang)] (layout lam_g in the card); " + _STATE, "ng"),
-    _c("lam_x", "float64", "$/h per unit of x", "Bound multipliers of x (layout x): negative at an active lower bound, positive at an active upper bound; " + _STATE, "nx"),
+    _c("x", "float64", "rad, p.u.", "Full primal point [va (n_bus), vm (n_bus), pg (n_gen), qg (n_gen)] (layout x in "
+       "the card); " + _STATE, "nx"),
+    _c("lam_g", "float64", PER_PU, "Constraint multipliers [lam_p (n_bus), lam_q (n_bus), from-end flow limits "
+       "(n_lim), to-end flow limits (n_lim), angle-difference limits (n_ang)] (layout lam_g in the card); "
+       + _STATE, "ng"),
+    _c("lam_x", "float64", "$/h per unit of x", "Bound multipliers of x (layout x): negative at an active lower bound, "
+       "positive at an active upper bound; " + _STATE, "nx"),
 )
 SOLUTION_BOUNDS = (
-    _c("bound_gap", "float64", "1", "(objective - lower_bound) / objective: an upper bound on this solution's suboptimality; NaN where not ok or no bound."),
-    _c("suboptimality_at_least", "float64", "1", "(objective - f_global) / objective: a lower bound on its suboptimality, > 0 for a local label (proved suboptimal), 0 for the global."),
+    _c("bound_gap", "float64", "1", "(objective - lower_bound) / objective: an upper bound on this solution's "
+       "suboptimality; NaN where not ok or no bound."),
+    _c("suboptimality_at_least", "float64", "1", "(objective - f_global) / objective: a lower bound on its "
+       "suboptimality, > 0 for a local label (proved suboptimal), 0 for the global."),
 )
 
 
@@ -140,12 +160,16 @@ def variant_columns(v: str) -> tuple[Column, ...]:
     """The partial-Lagrangian target columns of variant ``v`` (``lag_<v>_*``)."""
     what = f"the partial Lagrangian L_mu (variant {v}) at this solution's own multipliers (lam_p, lam_q)"
     return (
-        _c(f"lag_{v}_status", "string", "-", f"IPOPT's status minimising {what}; not_solved where the solution is not ok."),
+        _c(f"lag_{v}_status", "string", "-",
+           f"IPOPT's status minimising {what}; not_solved where the solution is not ok."),
         _c(f"lag_{v}_success", "bool", "-", "Whether that minimisation succeeded."),
-        _c(f"lag_{v}_iterations", "int64", "-", "Its IPOPT iterations (summed over the starts tried; -1 where not solved)."),
+        _c(f"lag_{v}_iterations", "int64", "-",
+           "Its IPOPT iterations (summed over the starts tried; -1 where not solved)."),
         _c(f"lag_{v}_time_s", "float64", "s", "Its IPOPT time (summed over the starts tried)."),
-        _c(f"lag_{v}_start", "string", "-", "Start that gave the target: the variant's fixed start, or anchor<i> (continuation solve)."),
-        _c(f"lag_{v}_vm", "float64", "p.u.", f"Minimiser of {what}: voltage magnitudes (the second network's target).", "n_bus"),
+        _c(f"lag_{v}_start", "string", "-",
+           "Start that gave the target: the variant's fixed start, or anchor<i> (continuation solve)."),
+        _c(f"lag_{v}_vm", "float64", "p.u.",
+           f"Minimiser of {what}: voltage magnitudes (the second network's target).", "n_bus"),
         _c(f"lag_{v}_va", "float64", "rad", "Its voltage angles.", "n_bus"),
         _c(f"lag_{v}_pg", "float64", PU, "Its active outputs.", "n_gen"),
         _c(f"lag_{v}_qg", "float64", PU, "Its reactive outputs.", "n_gen"),
@@ -156,7 +180,8 @@ BRANCHES = (
     _c("branch", "int64", "-", "Index of the nominal optimum, by increasing cost (0 is the global at nominal load)."),
     _c("split", "string", "-", "nominal (the network file's own load)."),
     _c("objective", "float64", "$/h", "Its cost at nominal load."),
-    _c("found_by", "string", "-", "Discovery strategy of the first start that reached it (flat, gaussian, uniform, winding, ...)."),
+    _c("found_by", "string", "-", "Discovery strategy of the first start that reached it (flat, gaussian, uniform, "
+       "winding, ...)."),
     _c("hits", "int64", "-", "Discovery starts that reached it (-1 where not recorded)."),
     _c("vm", "float64", "p.u.", "Voltage magnitudes.", "n_bus"),
     _c("va", "float64", "rad", "Voltage angles.", "n_bus"),

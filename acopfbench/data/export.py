@@ -151,7 +151,8 @@ def _record(ds, net, settings: ExportSettings, software: dict, dims, net_rec, di
     return _jsonable({
         "format": "acopfbench-export", "format_version": FORMAT_VERSION, "dataset_version": settings.version,
         "name": f"acopfbench-{net.name}-{meta['key']}", "case": net.name, "key": meta["key"],
-        "pretty_name": f"acopfbench {net.name}: every local ACOPF optimum, certified global labels ({len(ds.samples)} loads)",
+        "pretty_name": f"acopfbench {net.name}: every local ACOPF optimum, certified global labels "
+                       f"({len(ds.samples)} loads)",
         "content": meta["content"], "created": meta.get("created", "unknown"),
         "variants": meta.get("variants", {}), "n_samples": int(len(ds.samples)),
         "splits": {"seed": settings.seed, "test_frac": settings.test_frac, "val_frac": settings.val_frac,

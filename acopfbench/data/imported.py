@@ -49,8 +49,9 @@ def read_exported(root: str | Path, variants=(), net=None) -> LabelledDataset:
                            f"(it holds {', '.join(info.get('variants', {})) or 'none'}); export a dataset built with "
                            f"data.lagrangian_variants=[...,{','.join(missing)}]")
     if net is not None and net.fingerprint() != info["network"]["fingerprint"]:
-        raise DatasetError(f"{root}: exported from network {info['case']} (fingerprint {info['network']['fingerprint'][:12]}), "
-                           f"not the run's {net.name} ({net.fingerprint()[:12]}): run with the folder's network")
+        raise DatasetError(f"{root}: exported from network {info['case']} (fingerprint "
+                           f"{info['network']['fingerprint'][:12]}), not the run's {net.name} ({net.fingerprint()[:12]}): "
+                           f"run with the folder's network")
     samples = folder.frame("samples").drop(columns=list(EXPORT_ONLY["samples"]))
     samples = samples.sort_values("sample", kind="stable").reset_index(drop=True)
     sol = folder.frame("solutions").drop(columns=list(EXPORT_ONLY["solutions"]))

@@ -118,7 +118,8 @@ def to_heterodata(root, sample: int, branch: int | None = None, folder: Exported
     pf, qf, pt, qt = branch_flows(net, np.asarray(row["vm"]), np.asarray(row["va"]))
     label = np.c_[pt, qt, pf, qf]
     for kind, idx, attr in (("ac_line", g["line"], g["line_x"]), ("transformer", g["trafo"], g["trafo_x"])):
-        data["bus", kind, "bus"].edge_index = torch.as_tensor(np.vstack([net.f_bus[idx], net.t_bus[idx]]).astype(np.int64))
+        ends = np.vstack([net.f_bus[idx], net.t_bus[idx]]).astype(np.int64)
+        data["bus", kind, "bus"].edge_index = torch.as_tensor(ends)
         data["bus", kind, "bus"].edge_attr = _t(attr.reshape(len(idx), EDGE_FEATURES[kind]))
         data["bus", kind, "bus"].edge_label = _t(label[idx].reshape(len(idx), 4))
     _links(data, "generator_link", "generator", np.arange(net.n_gen), net.gen_bus)
