@@ -296,3 +296,31 @@ def test_a_run_from_the_folder_reports_the_cache_runs_metrics(export22, tmp_path
     a, b = (pd.read_parquet(tmp_path / n / "instances.parquet") for n in ("cache", "folder"))
     assert a["sample"].tolist() == b["sample"].tolist()
     assert np.array_equal(a["objective"].to_numpy(float), b["objective"].to_numpy(float))
+
+
+def test_samples_without_a_global_label_get_their_own_split(export22, tmp_path):
+    """Samples whose nominal global branch failed are kept, in ``no_global`` (samples and their
+    solves), and the other splits are still training_set's."""
+    import copy
+
+    from acopfbench.data.export import export_dataset
+    from acopfbench.data.trainset import training_set
+    ds = copy.copy(export22.ds)
+    lost = [3, 17, 42]
+    ds.samples = export22.ds.samples.copy()
+    ds.solutions = export22.ds.solutions.copy()
+    s, o = ds.samples["sample"].isin(lost), ds.solutions["sample"].isin(lost)
+    ds.samples.loc[s, ["global_branch", "f_global", "gap", "certified"]] = [-1, np.nan, np.nan, False]
+    ds.solutions.loc[o & (ds.solutions.branch == 0), ["status", "success"]] = ["failed", False]
+    ds.solutions.loc[o, ["label", "suboptimality_at_least"]] = ["none", np.nan]
+    out = tmp_path / "with-no-global"
+    info = export_dataset(ds, export22.net, out, software=EXPORT22_SOFTWARE)
+    assert info["counts"]["samples"]["no_global"] == 3 and info["counts"]["solutions"]["no_global"] == 6
+    assert sorted(_read(out, "samples", ["no_global"])["sample"]) == lost
+    assert sum(info["counts"]["samples"][k] for k in ("train", "validation", "test", "no_global")) == 60
+    ts = training_set(ds, 0.5, seed=0, test_frac=0.1)
+    test = _read(out, "solutions", ["test"]).query("label == 'global'")
+    assert test["sample"].tolist() == ts.test["sample"].tolist()
+    assert _check(out).returncode == 0, _check(out).stderr
+    assert {"split": "no_global", "path": "solutions/no_global-*.parquet"} in \
+        {c["config_name"]: c for c in _front_matter(out)["configs"]}["solutions"]["data_files"]
