@@ -60,7 +60,7 @@ def refusal(*overrides) -> str:
     ("parallel.n_jobs=0", "parallel.n_jobs=0: expected an integer other than 0"),
     ("++data.n_sampels=20", "data.n_sampels=20: no such setting; did you mean data.n_samples?"),
     ("+model.hiden=[3]", "model.hiden=[3]: no such setting; did you mean model.hidden?"),
-    ("+method.foo=1", "method.foo=1: no such setting (keys added with + or ++"),
+    ("+method.foo=1", "method.foo=1: no such setting; did you mean method.rho? (keys added with + or ++"),
     ("+solver.ipopt.mu_stratgy=adaptive", "solver.ipopt.mu_stratgy='adaptive': IPOPT has no option 'mu_stratgy' "
                                           "(nearest: mu_strategy)"),
     ("+solver.ipopt.tol=-1", "solver.ipopt.tol=-1: not a valid setting of IPOPT's option tol; expected 0 < tol <= +inf"),

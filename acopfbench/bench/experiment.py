@@ -94,8 +94,8 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
         "run_time_s": time.perf_counter() - t_start, "predict_wall_time_s": predict_wall,
     })
     context = {"case": net.name, "modifications": net.modifications, "network_fingerprint": net.fingerprint(),
-               "dataset_key": ds.meta.get("key", spec.key()),
-               "dataset_path": ds.path, "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
+               "dataset_key": ds.meta.get("key", spec.key()), "dataset_path": ds.path,
+               "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
                "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"]["variation"]}
     _write_results(run_dir, df, info, method.models, metrics, context)
