@@ -7,19 +7,19 @@ from hydra.core.config_search_path import ConfigSearchPath
 from hydra.plugins.search_path_plugin import SearchPathPlugin
 
 
+def _normal(path: str) -> str:
+    """A search-path entry comparable with another: ``pkg://`` as given, a folder resolved."""
+    from pathlib import Path
+    p = path[len("file://"):] if path.startswith("file://") else path
+    return p if "://" in p or not p else str(Path(p).resolve())
+
+
 def _is_acopfbench(search_path: ConfigSearchPath) -> bool:
     """Whether the primary config is acopfbench's (the source tree's ``conf/`` or the packaged copy):
     other Hydra applications in the same environment are left alone."""
-    from pathlib import Path
-
     from acopfbench.core.confpath import config_path
-    ours = {"pkg://acopfbench.conf", str(Path(config_path()).resolve()) if "://" not in config_path() else config_path()}
-    for el in search_path.get_path():
-        p = str(el.path or "")
-        p = p[len("file://"):] if p.startswith("file://") else p
-        if p in ours or ("://" not in p and p and str(Path(p).resolve()) in ours):
-            return True
-    return False
+    ours = {"pkg://acopfbench.conf", _normal(config_path())}
+    return any(_normal(str(el.path or "")) in ours for el in search_path.get_path())
 
 
 class AcopfbenchMethodsSearchPath(SearchPathPlugin):
