@@ -137,7 +137,7 @@ def test_run_refuses_before_reading_the_network(tmp_path, monkeypatch):
     def no_case(*a, **k):
         raise AssertionError("the network was read")
 
-    monkeypatch.setattr(experiment, "load_case", no_case)
+    monkeypatch.setattr(experiment, "run_network", no_case)
     cfg = compose_cfg("case=118", "model.max_epochs=0", f"data.cache_dir={tmp_path / 'cache'}", "tracking.enabled=false")
     with pytest.raises(ConfigError, match="model.max_epochs=0"):
         experiment.run_job(cfg, tmp_path / "run")
