@@ -129,7 +129,8 @@ def test_island_without_reference_bus_is_refused(tmp_path):
 def test_island_with_load_and_no_generator_is_refused(tmp_path):
     p = variant(tmp_path, CASE22, "mpc.branch([11 12],11) = 0;")  # bus 12 (load, no generator) alone
     msg = refused(p, NetworkError)
-    assert "mpc.bus: bus 12 (1 of 22) is an island" in msg and "load and no in-service generator" in msg, msg
+    assert "mpc.bus: bus 12 (1 of 22) is an island" in msg, msg
+    assert "load (or a shunt) and no in-service generator" in msg, msg
 
 
 def test_island_with_its_own_reference_and_generator_is_accepted(tmp_path):

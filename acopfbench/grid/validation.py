@@ -43,8 +43,9 @@ def validate_network(net):
 
 def _check_islands(net) -> None:
     """Each island (connected component of the in-service buses through in-service branches) has
-    a reference bus, which fixes its angles, and a generator where it has load (MATPOWER's
-    ``find_islands``; an island without either has arbitrary angles or no feasible point)."""
+    a reference bus, which fixes its angles, and a generator where it has a load or a shunt (an
+    island without either has arbitrary angles or no feasible point; MATPOWER's ``find_islands``
+    finds the same components)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -57,12 +58,13 @@ def _check_islands(net) -> None:
     has_ref[label[net.ref]] = True
     has_gen = np.zeros(n_islands, bool)
     has_gen[label[net.gen_bus]] = True
-    loaded = np.bincount(label, weights=(np.abs(net.pd) + np.abs(net.qd) > 0), minlength=n_islands) > 0
+    demand = np.abs(net.pd) + np.abs(net.qd) + np.abs(net.gs) + np.abs(net.bs) > 0  # a load or a shunt
+    loaded = np.bincount(label, weights=demand, minlength=n_islands) > 0
     for island in np.argsort([np.min(np.flatnonzero(label == c)) for c in range(n_islands)]):
         buses = np.flatnonzero(label == island)
         if loaded[island] and not has_gen[island]:
-            why = ("load and no in-service generator: no power can reach it; expected a generator in every "
-                   "island with load (connect it, or take its buses out with type 4)")
+            why = ("load (or a shunt) and no in-service generator: no power can reach it; expected a generator "
+                   "in every island with load (connect it, or take its buses out with type 4)")
         elif not has_ref[island]:
             why = ("no reference bus (type 3): its voltage angles would be arbitrary; expected one reference "
                    "bus per island (make one of its generator buses type 3, or take its buses out with type 4)")
