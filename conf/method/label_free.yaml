@@ -5,5 +5,5 @@ loss: primal_dual   # primal_dual (augmented Lagrangian, dual network: Park & Va
 rounds: 10          # outer rounds (dual update and penalty growth after each)
 rho: 10.0           # initial penalty weight
 rho_growth: 2.0     # rho x this after a round that did not cut the largest violation below 0.8 x
-epochs: 100        # over all rounds (null: model.max_epochs)
-batch_size: 128    # (null: model.batch_size)
+epochs: 200        # over all rounds (null: model.max_epochs)
+batch_size: 64     # (null: model.batch_size)
