@@ -25,7 +25,8 @@ from tests.test_seeds import acopf_instances
 
 REPO = Path(__file__).resolve().parents[1]
 SEEDS5 = [0, 1, 2, 3, 4]
-#: (case, method) -> seeds; nearest_neighbour on 39 has two seeds only, label_free on 39 none
+#: (case, method) -> seeds; nearest_neighbour on 39 has two seeds only, label_free on 39 none; flat on
+#: 39 was run for seeds 0, 1 with an earlier configuration (tag acopfbench.point_hash), 2-4 with the latest
 CELLS = {("22", "flat"): SEEDS5, ("22", "nearest_neighbour"): SEEDS5, ("22", "label_free"): SEEDS5,
          ("39", "flat"): SEEDS5, ("39", "nearest_neighbour"): [0, 1]}
 
@@ -48,7 +49,8 @@ def store(tmp_path_factory):
             d.mkdir(parents=True)
             df.to_parquet(d / "instances.parquet")
             plugin = method == "nearest_neighbour"
-            r = client.create_run(exp, tags={"run_dir": str(d), "acopfbench.overrides":
+            point = "old" if (case, method) == ("39", "flat") and s < 2 else "new"
+            r = client.create_run(exp, tags={"run_dir": str(d), "acopfbench.point_hash": point, "acopfbench.overrides":
                                              f"method={method} seed={s} case={case} 'solver.baselines=[flat]' "
                                              f"tracking.uri=sqlite\\:///x.db data.cache_dir=/tmp/c parallel.n_jobs=1"})
             params = {"case": case, "method": method, "local_frac": 0.0, "seed": s,
@@ -111,6 +113,11 @@ def test_missing_cells_are_marked_and_listed(board):
     assert rows["label_free"][len(leaderboard.COLUMNS)] == "-"
     assert "- case39 x label_free: no finished run" in text
     assert "- case39 x nearest_neighbour: 2 of 5 seeds (seeds 0,1)" in text
+    # a cell is one configuration: flat on 39 keeps its three runs of the latest one
+    assert rows["flat"][len(leaderboard.COLUMNS)].endswith("(3 seeds)")
+    assert "- case39 x flat: 3 of 5 seeds (seeds 2,3,4)" in text
+    assert ("- case39 x flat (local_frac 0.00): 2 run(s) of an earlier configuration left out (seeds 0,1, not rerun "
+            "with the latest)") in text
 
 
 def test_each_cell_has_the_command_that_reproduces_it(board):
@@ -142,4 +149,4 @@ def test_leaderboard_cli_writes_its_command_at_the_top(store, tmp_path):
     assert text.splitlines()[2] == (f"Regenerate: `acopfbench-report tracking.uri={uri} report.kind=leaderboard "
                                     f"report.out_dir={tmp_path / 'lb'} report.n_boot=50`")
     assert not (tmp_path / "lb" / "REPORT.md").exists()  # the leaderboard alone
-    assert "leaderboard: 22 runs, 5 cells, 2 missing" in out.stdout
+    assert "leaderboard: 22 runs, 5 cells, 3 missing" in out.stdout

@@ -43,6 +43,7 @@ class Leaderboard:
     level: float = 0.95
     methods: list[str] = field(default_factory=list)
     networks: list[str] = field(default_factory=list)
+    left_out: list[str] = field(default_factory=list)  # cells whose runs of an older configuration were left out
 
 
 def method_names(runs: pd.DataFrame) -> dict[str, str]:
@@ -57,12 +58,32 @@ def method_names(runs: pd.DataFrame) -> dict[str, str]:
 
 def build(runs: pd.DataFrame, load_instances, command: str, n_boot: int = 1000, seed: int = 0,
           level: float = 0.95, min_seeds: int = 5) -> Leaderboard:
-    """The leaderboard of ``runs`` (:func:`acopfbench.reporting.paper_report.load_runs`)."""
+    """The leaderboard of ``runs`` (:func:`acopfbench.reporting.paper_report.load_runs`), each cell
+    from the runs of one configuration (:func:`one_configuration`)."""
+    runs, left_out = one_configuration(runs)
     points = aggregate(runs, load_instances, metrics=METRICS, n_boot=n_boot, seed=seed, level=level) \
         if len(runs) else pd.DataFrame()
     nets = sorted(set(runs.case), key=lambda c: (NETWORK_ORDER.get(c, 9), c)) if len(runs) else []
     methods = _method_order(runs)
-    return Leaderboard(points, runs, command, min_seeds, level, methods, nets)
+    return Leaderboard(points, runs, command, min_seeds, level, methods, nets, left_out)
+
+
+def one_configuration(runs: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Per cell (network, method, local fraction), only the runs of the configuration of its latest
+    run (tag ``acopfbench.point_hash``: the resolved config without the seed), so a cell never mixes
+    seeds run with different settings (a changed default); the cells that lost runs, as lines."""
+    if not len(runs) or "point_hash" not in runs:
+        return runs, []
+    keep, notes = [], []
+    for (case, method, lf), grp in runs.groupby(["case", "method", "local_frac"], sort=True):
+        latest_hash = grp.sort_values("start_time").point_hash.iloc[-1]
+        same = grp[grp.point_hash.fillna("") == (latest_hash or "")]
+        gone = grp[~grp.index.isin(same.index)]
+        if len(gone):
+            notes.append(f"{case} x {method} (local_frac {lf:.2f}): {len(gone)} run(s) of an earlier configuration "
+                         f"left out (seeds {','.join(str(s) for s in sorted(gone.seed))}, not rerun with the latest)")
+        keep.append(same)
+    return pd.concat(keep, ignore_index=True), notes
 
 
 def _method_order(runs: pd.DataFrame) -> list[str]:
@@ -151,6 +172,9 @@ def render(lb: Leaderboard, figure: str | None = None) -> str:
         gone = missing(lb, lf)
         lines += ["Missing (fewer than the seeds asked for):", ""] + [f"- {g}" for g in gone] + [""] if gone else \
             ["No cell is missing.", ""]
+    if lb.left_out:
+        lines += ["Left out (each cell is one configuration, that of its latest run):", ""] + \
+            [f"- {n}" for n in lb.left_out] + [""]
     if figure:
         lines += [f"![leaderboard]({figure})", ""]
     lines += ["## Commands", "", "Each cell's jobs, with the overrides that change results (tracking, cache, "

@@ -58,6 +58,7 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
                      "package": p.get("method_package", "acopfbench"),
                      "package_version": p.get("method_package_version", p.get("package_version")),
                      "overrides": r.data.tags.get("acopfbench.overrides"),
+                     "point_hash": r.data.tags.get("acopfbench.point_hash"),
                      "artifact_uri": r.info.artifact_uri,
                      "run_dir": r.data.tags.get("run_dir"), **r.data.metrics})
     keys = ["case", "method", "local_frac", "seed"]
