@@ -26,7 +26,7 @@ from tests.test_seeds import acopf_instances
 REPO = Path(__file__).resolve().parents[1]
 SEEDS5 = [0, 1, 2, 3, 4]
 #: (case, method) -> seeds; nearest_neighbour on 39 has two seeds only, label_free on 39 none; flat on
-#: 39 was run for seeds 0, 1 with an earlier configuration (tag acopfbench.point_hash), 2-4 with the latest
+#: 39 was run for seeds 0, 1 with an earlier configuration (another model.lr), 2-4 with the latest
 CELLS = {("22", "flat"): SEEDS5, ("22", "nearest_neighbour"): SEEDS5, ("22", "label_free"): SEEDS5,
          ("39", "flat"): SEEDS5, ("39", "nearest_neighbour"): [0, 1]}
 
@@ -49,13 +49,13 @@ def store(tmp_path_factory):
             d.mkdir(parents=True)
             df.to_parquet(d / "instances.parquet")
             plugin = method == "nearest_neighbour"
-            point = "old" if (case, method) == ("39", "flat") and s < 2 else "new"
-            r = client.create_run(exp, tags={"run_dir": str(d), "acopfbench.point_hash": point, "acopfbench.overrides":
+            r = client.create_run(exp, tags={"run_dir": str(d), "acopfbench.overrides":
                                              f"method={method} seed={s} case={case} 'solver.baselines=[flat]' "
                                              f"tracking.uri=sqlite\\:///x.db data.cache_dir=/tmp/c parallel.n_jobs=1"})
             params = {"case": case, "method": method, "local_frac": 0.0, "seed": s,
                       "method_package": "acopfbench-nn" if plugin else "acopfbench",
-                      "method_package_version": "0.1.0"}
+                      "method_package_version": "0.1.0", "data.cache_dir": f"/tmp/{s}",
+                      "model.lr": 0.01 if (case, method) == ("39", "flat") and s < 2 else 0.001}
             client.log_batch(r.info.run_id, params=[Param(k, str(v)) for k, v in params.items()],
                              metrics=[Metric(k, float(v), 0, 0) for k, v in m.items()
                                       if not isinstance(v, str) and np.isfinite(v)])

@@ -45,12 +45,11 @@ def run_name(cfg) -> str:
     return f"{case_label(cfg.case)}-{cfg.method.name}-lf{float(cfg.local_frac):.2f}-s{cfg.seed}"
 
 
-def config_hash(cfg, without: tuple[str, ...] = ()) -> str:
+def config_hash(cfg) -> str:
     """A digest of the run's resolved configuration, without the keys that do not change its results
-    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``) and those in ``without``: equal
-    for a rerun of the same job; ``without=("seed",)`` is equal for the seeds of one point."""
+    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``): equal for a rerun of the same job."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    for k in ("tracking", "parallel", "progress", *without):
+    for k in ("tracking", "parallel", "progress"):
         c.pop(k, None)
     (c.get("data") or {}).pop("cache_dir", None)
     return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:20]
@@ -86,8 +85,7 @@ def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Calla
         return dict(done.data.metrics)
     log.info("run %s: case=%s method=%s local_frac=%s seed=%s; run directory %s", name, cfg.case, cfg.method.name,
              cfg.local_frac, cfg.seed, run_dir)
-    tags = {**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job", "acopfbench.config_hash": digest,
-            "acopfbench.point_hash": config_hash(cfg, without=("seed",))}
+    tags = {**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job", "acopfbench.config_hash": digest}
     if overrides is not None:
         tags["acopfbench.overrides"] = " ".join(overrides)
     tr.start(run_name=name, tags=tags, parent_id=parent_run_id())

@@ -70,14 +70,14 @@ def build(runs: pd.DataFrame, load_instances, command: str, n_boot: int = 1000, 
 
 def one_configuration(runs: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """Per cell (network, method, local fraction), only the runs of the configuration of its latest
-    run (tag ``acopfbench.point_hash``: the resolved config without the seed), so a cell never mixes
-    seeds run with different settings (a changed default); the cells that lost runs, as lines."""
-    if not len(runs) or "point_hash" not in runs:
+    run (``point_key``: the logged settings without the seed,
+    :func:`acopfbench.reporting.run_reader.point_key`), so a cell never mixes seeds run with
+    different settings (a changed default); the cells that lost runs, as lines."""
+    if not len(runs) or "point_key" not in runs:
         return runs, []
     keep, notes = [], []
     for (case, method, lf), grp in runs.groupby(["case", "method", "local_frac"], sort=True):
-        latest_hash = grp.sort_values("start_time").point_hash.iloc[-1]
-        same = grp[grp.point_hash.fillna("") == (latest_hash or "")]
+        same = grp[grp.point_key == grp.sort_values("start_time").point_key.iloc[-1]]
         gone = grp[~grp.index.isin(same.index)]
         if len(gone):
             notes.append(f"{case} x {method} (local_frac {lf:.2f}): {len(gone)} run(s) of an earlier configuration "

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from acopfbench.reporting.run_reader import latest, open_experiment, sweep_ids
+from acopfbench.reporting.run_reader import latest, open_experiment, point_key, sweep_ids
 from acopfbench.grid.cases import ALIASES
 from acopfbench.reporting.paper_figures import TwoBus, fig_2bus, fig_39_time, fig_cost_ratio, instances  # noqa: F401  (re-exported)
 from acopfbench.reporting.intervals import aggregate, fmt
@@ -58,7 +58,7 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
                      "package": p.get("method_package", "acopfbench"),
                      "package_version": p.get("method_package_version", p.get("package_version")),
                      "overrides": r.data.tags.get("acopfbench.overrides"),
-                     "point_hash": r.data.tags.get("acopfbench.point_hash"),
+                     "point_key": point_key(p),
                      "artifact_uri": r.info.artifact_uri,
                      "run_dir": r.data.tags.get("run_dir"), **r.data.metrics})
     keys = ["case", "method", "local_frac", "seed"]

@@ -38,3 +38,18 @@ def latest(rows: list[dict], keys: list[str]) -> pd.DataFrame:
     if not len(df):
         return df
     return df.sort_values("start_time").groupby(keys, as_index=False, dropna=False).last()
+
+
+#: the params of a run that are its configuration's settings (the flattened run config), and those
+#: among them that do not change its results or name the seed
+CONFIG_PARAMS = ("case", "local_frac", "method.", "model.", "data.", "solver.", "other_case_defaults.", "grid_point")
+NOT_POINT = ("data.cache_dir", "seed")
+
+
+def point_key(params: dict) -> str:
+    """A digest of a run's settings without its seed (from its logged params): equal for the seeds
+    of one point run with one configuration, different where a setting or a default changed."""
+    import hashlib
+    items = sorted((k, str(v)) for k, v in params.items()
+                   if k.startswith(CONFIG_PARAMS) and not k.startswith(NOT_POINT))
+    return hashlib.sha1(repr(items).encode()).hexdigest()[:16]
