@@ -1,10 +1,15 @@
-# acopfbench: `make run` sets up .venv and runs the main job; `make test` sets up .venv and runs the tests.
+# acopfbench: `make run` sets up .venv and runs the main job; `make test` sets up .venv and runs the
+# fast tests, `make test-slow` the slow ones (both in parallel, pytest-xdist).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# pytest-xdist workers (`make test PYTEST_WORKERS=4` on a larger machine; the suite is sized for 2)
+PYTEST_WORKERS ?= 2
+# loadgroup: tests spread one at a time over the workers, those of one xdist_group kept on one
+PYTEST := OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
 
-.PHONY: venv run test test-all check-wheel clean
+.PHONY: venv run test test-slow test-all check-wheel clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,10 +28,13 @@ run: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python -m acopfbench.main_job
 
 test: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
 
 test-all: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q
+	$(PYTEST)
 
 # the wheel installed into a fresh venv outside the clone, its entry points run elsewhere (CI runs it)
 check-wheel:

@@ -1,16 +1,26 @@
-"""Shared test data locations and the PYPOWER reference solver (a test-only second ACOPF solver).
+"""Shared test data locations, the session's shared folders and the PYPOWER reference solver (a
+test-only second ACOPF solver).
 
 The case files live outside the repository: ``$ACOPFBENCH_CASES``, default ``../shared/cases``
 relative to the repository root.  This is the only place tests look for them; a test that needs
 one is skipped, with the path in the reason, where it is absent (:func:`shared_case`,
 :data:`requires_cases`).
+
+What several test files build (the 22-bus dataset, the tracked 4-job sweep) is built once per
+session, also under pytest-xdist: :func:`session_dir` is a folder every worker of the session
+shares, :func:`shared_cache` the dataset cache in it (content-keyed, each dataset folder locked
+while it is built, so workers share it safely) and :func:`once_per_session` runs a build once,
+whichever worker asks first, the others waiting for it and reading its result.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import json
 import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -50,6 +60,79 @@ PGLIB_BASELINE = {
 
 def case_files(folder: Path) -> list[Path]:
     return sorted(folder.glob("*.m")) if folder.is_dir() else []
+
+
+# ------------------------------------------------------------------------------------------------
+# the session's shared folders (one per session, shared by the pytest-xdist workers)
+# ------------------------------------------------------------------------------------------------
+
+#: ``make test`` runs pytest-xdist with ``--dist loadgroup``: every test goes to whichever worker is
+#: free, but those of one ``xdist_group`` to one worker, so that an expensive fixture they share is
+#: built once; these fixtures put the tests that use them into a group of that name (test files
+#: whose tests share module fixtures carry their own group mark)
+FIXTURE_GROUPS = {"four_job_sweep": "four-job-sweep"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        for fixture, group in FIXTURE_GROUPS.items():
+            if fixture in item.fixturenames:
+                item.add_marker(pytest.mark.xdist_group(group))
+
+
+def session_dir(tmp_path_factory) -> Path:
+    """A folder of this session that every pytest-xdist worker shares: the parent of the workers'
+    own base temporary folders (``.../pytest-N/popen-gwK``), or without xdist the base temporary
+    folder itself (its parent is shared by every session)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def shared_cache(tmp_path_factory) -> Path:
+    """The session's dataset cache, one for every test file and worker: a dataset of the same
+    content (e.g. the 22-bus loop without certificate, at any size) is labelled once."""
+    d = session_dir(tmp_path_factory) / "acopfbench-datasets"
+    d.mkdir(exist_ok=True)
+    return d
+
+
+@contextlib.contextmanager
+def session_lock(path: Path):
+    """An exclusive ``flock`` on ``path`` (created), held for the block."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def once_per_session(tmp_path_factory, name: str, make: Callable[[Path], object]):
+    """``make(folder)`` run once per session in the empty folder ``session_dir / name``, whichever
+    worker asks first; its result (JSON-serialisable: a tuple comes back as a list) is kept beside
+    the folder, and a later call, in this worker or another, waits for the first to finish and
+    returns that result.  Where ``make`` failed, later calls fail at once with its error."""
+    root = session_dir(tmp_path_factory)
+    folder, done, failed = root / name, root / f"{name}.done.json", root / f"{name}.failed.txt"
+    with session_lock(root / f"{name}.lock"):
+        if done.exists():
+            return json.loads(done.read_text())
+        if failed.exists():
+            pytest.fail(f"{name}, built once per session, failed earlier:\n{failed.read_text()}", pytrace=False)
+        folder.mkdir()
+        try:
+            value = make(folder)
+        except BaseException as exc:
+            failed.write_text(f"{type(exc).__name__}: {exc}"[-5000:])
+            raise
+        done.write_text(json.dumps(value, default=_json_scalar))
+        return json.loads(done.read_text())  # as the other callers get it
+
+
+def _json_scalar(obj):
+    if isinstance(obj, np.generic):  # a numpy scalar in a metrics dict
+        return obj.item()
+    raise TypeError(f"{type(obj).__name__} is not JSON-serialisable")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -31,8 +31,13 @@ MATPOWER_PUBLISHED = {"case9": 5296.69, "case30": 576.89, "case39": 41864.18, "c
 # Certified / archived optima of the paper's networks, $/h (KNOWN_OPTIMA.md; 9 significant digits).
 CASE22_GLOBAL, CASE22_LOOPFLOW, CASE118MOD_GLOBAL = 4538.80093, 5929.14142, 129625.026
 
-# PYPOWER's runopf on these takes seconds (PIPS in pure Python); ours stays well under one.
-HEAVY = {"case300", "pglib_opf_case179_goc", "pglib_opf_case240_pserc", "pglib_opf_case300_ieee"}
+# PYPOWER's runopf on these takes seconds (PIPS in pure Python); ours stays well under one.  Slow:
+# the 179-300-bus cases, and (2-4 s each) the pglib and PEGASE networks of 60-200 buses; the fast
+# suite keeps every network below 60 buses and MATPOWER's case118.
+HEAVY = {"case300", "pglib_opf_case179_goc", "pglib_opf_case240_pserc", "pglib_opf_case300_ieee",
+         "pglib_opf_case60_c", "pglib_opf_case73_ieee_rts", "pglib_opf_case89_pegase", "case89pegase",
+         "pglib_opf_case118_ieee", "pglib_opf_case162_ieee_dtc", "pglib_opf_case197_snem",
+         "pglib_opf_case200_activ"}
 
 
 def _casadi_safe(net):

@@ -37,7 +37,10 @@ def _label(point: dict) -> str:
     return ar.method_label({"method": point["method"], "method.variant": point.get("method.variant")})
 
 
-def test_atlas_grid_holds_every_network_method_and_fraction():
+def test_atlas_grid_holds_every_network_method_and_fraction(monkeypatch):
+    # the grid as committed: $ACOPFBENCH_CASES unset, so that the paths are the config's default
+    # (relative; test_cases_dir_follows_the_environment checks the variable)
+    monkeypatch.delenv("ACOPFBENCH_CASES", raising=False)
     grid = atlas_grid()
     seen = {(ar.network_name(p["case"]), _label(p), float(p["local_frac"])) for p in grid}
     want = {(n, m, 0.0) for n in ISSUE_NETWORKS for m in ("flat", "random") + TRAINED}

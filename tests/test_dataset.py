@@ -39,6 +39,9 @@ from acopfbench.data.store import MANIFEST
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
 N, SHARD = 20, 10
 
+# one xdist worker for the whole file: its module fixtures are built once (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("test_dataset")
+
 
 @pytest.fixture(scope="module")
 def net22():
@@ -768,9 +771,10 @@ def _build_cli(cache, n, log, *extra):
                              f"data.cache_dir={cache}", *extra], env=env, stdout=log, stderr=subprocess.STDOUT)
 
 
+@pytest.mark.slow  # two build_data processes and a third build (the 400-sample one was slow before)
 @pytest.mark.parametrize("n,extra,hold", [
     (20, ("data.shard_size=10", "parallel.n_jobs=1"), True),
-    pytest.param(400, (), False, marks=pytest.mark.slow),
+    (400, (), False),
 ])
 def test_two_concurrent_build_processes(tmp_path, n, extra, hold):
     """Two build_data processes started together on one empty cache both exit 0, and the files

@@ -12,6 +12,8 @@ from acopfbench.data.dataset import DatasetSpec, build_dataset
 
 distributed = pytest.importorskip("distributed")
 
+pytestmark = pytest.mark.slow  # a two-worker LocalCluster and two builds (make test-slow)
+
 
 @pytest.fixture(scope="module")
 def cluster():

@@ -65,6 +65,7 @@ def test_case22_two_optima_loop_flow_both_ways():
     assert glob.found_by == "flat"
 
 
+@pytest.mark.slow  # 39 buses: the discovery runs its starts on every core (about 20 CPU-seconds)
 def test_case39_single_optimum():
     res = _discover("39")
     assert len(res.optima) == 1

@@ -2,7 +2,10 @@
 worker processes) and the submitit launcher in its local mode (``hydra/launcher=submitit_local``:
 jobs submitted as separate processes through submitit, the code path of ``submitit_slurm`` but for
 the scheduler).  Each runs a 2-job sweep whose runs are tracked under one MLflow parent run, with
-the dataset read from a shared cache built beforehand (its files are not rewritten)."""
+the dataset read from a shared cache built beforehand (its files are not rewritten).
+
+Slow (``make test-slow``): three CLI processes, two of them sweeps through a launcher (about 75
+CPU-seconds together)."""
 
 from __future__ import annotations
 
@@ -14,18 +17,21 @@ import pytest
 
 from acopfbench.tracking import tracker as tracking
 
-from tests.test_tracking import all_runs, cli, shared_cache, sqlite_uri
+from tests.test_tracking import all_runs, cli, sqlite_uri
 
 pytest.importorskip("hydra_plugins.hydra_joblib_launcher", reason="pip install hydra-joblib-launcher")
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="pip install hydra-submitit-launcher")
+
+pytestmark = pytest.mark.slow
 
 DATA = ["case=22", "data.n_samples=40", "data.certificate=false"]  # the settings of the shared cache's dataset
 
 
 @pytest.fixture(scope="module")
 def built_cache(tmp_path_factory):
-    """The shared cache with the dataset of ``DATA`` in it, and the modification times of its files."""
-    cache = shared_cache(tmp_path_factory)
+    """The shared cache with the dataset of ``DATA`` in it, and the modification times of its files
+    (a cache of this module's own: the session's cache, tests/conftest.py, may grow meanwhile)."""
+    cache = tmp_path_factory.mktemp("launcher-cache")
     out = cli(["-m", "acopfbench.build_data", *DATA, f"data.cache_dir={cache}",
                f"hydra.run.dir={tmp_path_factory.mktemp('build')}"], cwd=cache)
     assert out.returncode == 0, out.stderr[-3000:]

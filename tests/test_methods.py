@@ -25,7 +25,12 @@ from acopfbench.bench.experiment import run
 from acopfbench.learning.methods import Method, Prediction, UnknownMethodError, get_method
 from acopfbench.learning.models import MLPRegressor
 
+from tests.conftest import shared_cache
+
 register()
+
+# one xdist worker for the whole file: its module fixtures are built once (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("test_methods")
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
@@ -37,11 +42,10 @@ BAKER_EXTRA = ("pf_cost_ratio_mean", "max_violation")
 
 @pytest.fixture(scope="session")
 def cache_dir(tmp_path_factory):
-    """One dataset cache for the whole session: the 22-bus dataset is labelled once (its key does
-    not depend on the size, so every size below reuses the same shards)."""
-    d = tmp_path_factory.getbasetemp() / "acopfbench-datasets"
-    d.mkdir(exist_ok=True)
-    return d
+    """The session's dataset cache (tests/conftest.py, shared with the other test files and xdist
+    workers): the 22-bus dataset is labelled once (its key does not depend on the size, so every
+    size below reuses the same shards)."""
+    return shared_cache(tmp_path_factory)
 
 
 def make_cfg(cache_dir, *overrides, n_samples=200, epochs=60):

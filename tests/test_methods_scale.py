@@ -21,7 +21,13 @@ from acopfbench.reporting.scale_figure import fig_scale_time
 from acopfbench.learning.methods import Context, get_method
 from acopfbench.learning.methods.regression_pd import START_PRESETS, RidgePCA
 
+from tests.conftest import shared_cache
+
 register()
+
+# one xdist worker for the whole file: its module fixtures are built once (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("test_methods_scale")
+
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
@@ -35,7 +41,9 @@ def make_cfg(cache_dir, *overrides):
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("scale-datasets")
+    """The session's dataset cache: the 22-bus dataset without certificate (the labels'
+    key does not name the Lagrangian variants) is the one tests/test_methods.py uses."""
+    return shared_cache(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ METHOD_OVERRIDES = {"baker2020": ["method.output_map=bounds"]}
 TOLERANCES = {"lagrangian_cost_ratio": 1e-4, "global_rate": 0.05, "baker_cost_ratio": 0.0061}
 
 
-def compose(method: str, local_frac: float, tmp: Path):
+def compose(method: str, local_frac: float, cache: Path):
     from hydra import compose as hcompose
     from hydra import initialize_config_dir
 
@@ -48,27 +48,35 @@ def compose(method: str, local_frac: float, tmp: Path):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return hcompose("config", overrides=[
             "experiment=ci", f"method={method}", f"local_frac={local_frac}", "tracking.enabled=false",
-            f"data.cache_dir={tmp / 'datasets'}", "parallel.n_jobs=1", "progress=false",
+            f"data.cache_dir={cache}", "parallel.n_jobs=1", "progress=false",
             *METHOD_OVERRIDES.get(method, [])])
 
 
-def run_point(method: str, local_frac: float, tmp: Path) -> dict:
+def run_point(method: str, local_frac: float, tmp: Path, cache: Path | None = None) -> dict:
+    """One point of the sweep, run in ``tmp``; its dataset from ``cache`` (default ``tmp/datasets``)."""
     from acopfbench.bench.experiment import run
-    cfg = compose(method, local_frac, tmp)
+    cfg = compose(method, local_frac, cache or tmp / "datasets")
     return run(cfg, tmp / f"{method}-{local_frac}", progress=False)
 
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("regression")
-    return {f"{m}@{lf}": run_point(m, lf, tmp) for m, lf in POINTS}
+    """``sweep(method, local_frac)``: that point's metrics, each point run once per session (by
+    whichever xdist worker asks first) on the session's shared 22-bus dataset."""
+    from tests.conftest import once_per_session, shared_cache
+    cache = shared_cache(tmp_path_factory)
+
+    def point(method: str, local_frac: float) -> dict:
+        return once_per_session(tmp_path_factory, f"regression-{method}@{local_frac}",
+                                lambda d: run_point(method, local_frac, d, cache))
+    return point
 
 
 @pytest.mark.parametrize("method,local_frac", POINTS)
 def test_cost_ratio_regression(sweep, method, local_frac):
     base = json.loads(BASELINE.read_text())
     key = f"{method}@{local_frac}"
-    got, ref = sweep[key], base["points"][key]
+    got, ref = sweep(method, local_frac), base["points"][key]
     tol = TOLERANCES
     if method == "lagrangian":
         assert got["cost_ratio_mean"] <= ref["cost_ratio_mean"] + tol["lagrangian_cost_ratio"], (key, got, ref)
@@ -81,9 +89,9 @@ def test_cost_ratio_regression(sweep, method, local_frac):
 def test_paper_claim_at_reduced_size(sweep):
     """The paper's 22-bus claim holds at this size: Algorithm 1 global with only local labels,
     while the baseline inherits the local cost (30.6 % above)."""
-    assert sweep["lagrangian@1.0"]["cost_ratio_mean"] <= 1.001
-    assert sweep["lagrangian@1.0"]["global_rate"] >= 0.95
-    assert sweep["baker2020@1.0"]["cost_ratio_mean"] >= 1.2
+    assert sweep("lagrangian", 1.0)["cost_ratio_mean"] <= 1.001
+    assert sweep("lagrangian", 1.0)["global_rate"] >= 0.95
+    assert sweep("baker2020", 1.0)["cost_ratio_mean"] >= 1.2
 
 
 if __name__ == "__main__" and "--update" in sys.argv:

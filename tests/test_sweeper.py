@@ -58,6 +58,7 @@ def compose_sweep(tmp_path: Path, overrides: list[str]) -> list[Path]:
     return jobs
 
 
+@pytest.mark.slow  # 20 Hydra jobs (about 16 CPU-seconds); the 6 of case=118 below stay in the fast suite
 def test_every_paper_job_saves_the_settings_it_runs(tmp_path):
     jobs = compose_sweep(tmp_path, ["experiment=paper"])
     assert len(jobs) == 20

@@ -20,6 +20,8 @@ from mlflow.tracking import MlflowClient
 from acopfbench.tracking import tracker as tracking
 from acopfbench.tracking.tracker import PARENT_FILE, Tracker
 
+from tests.conftest import once_per_session, shared_cache  # noqa: F401  (shared_cache: test_launchers)
+
 REPO = Path(__file__).resolve().parents[1]
 UNREACHABLE = "http://127.0.0.1:9"  # the discard port: nothing listens there
 FAST_FAIL_ENV = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0", "MLFLOW_HTTP_REQUEST_TIMEOUT": "2"}
@@ -27,13 +29,6 @@ FAST_FAIL_ENV = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0", "MLFLOW_HTTP_REQUEST_TI
 
 def sqlite_uri(path: Path) -> str:
     return f"sqlite:///{path}"
-
-
-def shared_cache(tmp_path_factory) -> Path:
-    """The session's dataset cache (the same folder tests/test_methods.py uses)."""
-    d = tmp_path_factory.getbasetemp() / "acopfbench-datasets"
-    d.mkdir(exist_ok=True)
-    return d
 
 
 def cli(args, cwd: Path, env: dict | None = None, timeout: float = 300):
@@ -149,6 +144,7 @@ def _assert_twenty_runs(uri: str, outs):
     assert all(r.data.metrics["i"] == float(r.data.params["i"]) for r in runs)
 
 
+@pytest.mark.slow  # two writer processes, each importing MLflow, after a 6 s barrier
 def test_two_processes_into_one_existing_store_lose_no_run(tmp_path):
     uri = sqlite_uri(tmp_path / "mlflow.db")
     Tracker(True, uri, "concurrent")  # the store and the experiment exist before the writers start
@@ -157,6 +153,7 @@ def test_two_processes_into_one_existing_store_lose_no_run(tmp_path):
     _assert_twenty_runs(uri, outs)
 
 
+@pytest.mark.slow  # as above
 def test_two_processes_into_one_fresh_store_lose_no_run(tmp_path):
     """Both writers find the sqlite file absent and create MLflow's tables at the same time (the
     first jobs of two sweeps, or of a parallel launcher, sharing a new store)."""
@@ -205,6 +202,7 @@ def test_unreachable_uri_does_not_stall_each_tracker(monkeypatch):
     assert time.perf_counter() - t0 < 4
 
 
+@pytest.mark.slow  # a 2-job CLI sweep (the in-process tests above keep the unreachable store fast)
 def test_unreachable_uri_sweep_still_writes_metrics(tmp_path_factory, tmp_path):
     sweep = tmp_path / "sweep"
     out = cli(["-m", "acopfbench", "-m", "seed=0,1", "case=22", "data.n_samples=40", "data.certificate=false",
@@ -230,22 +228,22 @@ FOUR_JOBS = ["method=lagrangian,baker2020", "case=22", "local_frac=0.0,1.0", "da
 @pytest.fixture(scope="module")
 def four_job_sweep(tmp_path_factory):
     """The 4-job sweep (lagrangian, baker2020) x (local_frac 0, 1) on the 22-bus loop, run once per
-    session through the CLI (tests/test_report.py reuses it): (sweep dir, tracking uri, seconds)."""
-    root = tmp_path_factory.getbasetemp() / "four-job-sweep"
-    done = root / "done.json"
-    if done.exists():
-        return root / "sweep", sqlite_uri(root / "mlflow.db"), json.loads(done.read_text())["seconds"]
-    root.mkdir(exist_ok=True)
-    t0 = time.perf_counter()
-    out = cli(["-m", "acopfbench", "-m", *FOUR_JOBS, f"hydra.sweep.dir={root / 'sweep'}",
-               f"data.cache_dir={shared_cache(tmp_path_factory)}", f"tracking.uri={sqlite_uri(root / 'mlflow.db')}"],
-              cwd=root)
-    seconds = time.perf_counter() - t0
-    assert out.returncode == 0, out.stderr[-3000:]
-    (root / "stdout.txt").write_text(out.stdout)
-    (root / "stderr.txt").write_text(out.stderr)
-    done.write_text(json.dumps({"seconds": seconds}))
-    return root / "sweep", sqlite_uri(root / "mlflow.db"), seconds
+    session (whichever xdist worker asks first; tests/test_report.py reuses it) through the CLI:
+    (sweep dir, tracking uri, seconds)."""
+    def make(root: Path) -> dict:
+        t0 = time.perf_counter()
+        out = cli(["-m", "acopfbench", "-m", *FOUR_JOBS, f"hydra.sweep.dir={root / 'sweep'}",
+                   f"data.cache_dir={shared_cache(tmp_path_factory)}",
+                   f"tracking.uri={sqlite_uri(root / 'mlflow.db')}"], cwd=root)
+        seconds = time.perf_counter() - t0
+        assert out.returncode == 0, out.stderr[-3000:]
+        (root / "stdout.txt").write_text(out.stdout)
+        (root / "stderr.txt").write_text(out.stderr)
+        return {"root": str(root), "seconds": seconds}
+
+    done = once_per_session(tmp_path_factory, "four-job-sweep", make)
+    root = Path(done["root"])
+    return root / "sweep", sqlite_uri(root / "mlflow.db"), done["seconds"]
 
 
 def test_four_job_sweep_one_parent_four_children(four_job_sweep):
@@ -375,6 +373,7 @@ def _interrupt(tmp_path: Path, args: list[str], sig: int, n_running: int = 1):
     return proc.returncode, out, err, client, {r.info.run_id: r for r in runs}, ids
 
 
+@pytest.mark.slow  # a CLI run labelling a fresh 400-sample dataset until it is interrupted
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_ends_a_single_run_as_killed(tmp_path, sig):
     rc, out, err, client, runs, ids = _interrupt(tmp_path, [f"hydra.run.dir={tmp_path / 'run'}"], sig)
@@ -394,6 +393,7 @@ def test_signal_ends_a_single_run_as_killed(tmp_path, sig):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow  # as above, through a CLI sweep
 def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path):
     sweep = tmp_path / "sweep"
     rc, out, err, client, runs, ids = _interrupt(tmp_path, ["-m", "seed=0,1", f"hydra.sweep.dir={sweep}"],
