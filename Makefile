@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 # pytest-xdist workers (`make test PYTEST_WORKERS=4` on a larger machine; the suite is sized for 2)
 PYTEST_WORKERS ?= 2
 # loadgroup: tests spread one at a time over the workers, those of one xdist_group kept on one
-PYTEST := OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
+PYTEST_ARGS ?=
+PYTEST := OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 .PHONY: venv run test test-slow test-all check-wheel clean
 
