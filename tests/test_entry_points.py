@@ -24,7 +24,8 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = {"acopfbench": ("acopfbench.app.main", "cli"), "acopfbench-solve": ("acopfbench.app.solve", "main"),
            "acopfbench-discover": ("acopfbench.app.discover", "main"),
            "acopfbench-build-data": ("acopfbench.app.build_data", "main"),
-           "acopfbench-report": ("acopfbench.app.report", "main")}
+           "acopfbench-report": ("acopfbench.app.report", "main"),
+           "acopfbench-export": ("acopfbench.app.export", "main")}
 
 
 def script(name: str, *args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
