@@ -195,12 +195,21 @@ class _HalfNaN(Method):
         return Prediction(starts=starts, inference_time_s=0.0)
 
 
+def _register(monkeypatch, name, cls):
+    """Register a test method in this process, as a built-in method is: its class in the registry and
+    its settings in the settings check's list (``method_params.PARAMS``); its configuration is the
+    default ``method`` group (lagrangian's) with ``method.name`` overridden, so it takes those settings."""
+    from acopfbench.learning import method_params
+    monkeypatch.setitem(methods_pkg.METHODS, name, cls)
+    monkeypatch.setitem(method_params.PARAMS, name, method_params.PARAMS["lagrangian"])
+
+
 def test_start_holding_nan_fails_the_run_before_any_solve(cache_dir, tmp_path_factory, monkeypatch):
     """A Start holding NaN breaks the method contract (docs/METHOD_CONTRACT.md): the run fails,
     naming the method and the load, before IPOPT sees any start; ``None`` is the way to say "no
     start for this load" (solved from flat and counted, as the NaN network above)."""
     from acopfbench.core.errors import MethodContractError
-    monkeypatch.setitem(methods_pkg.METHODS, "half_nan", _HalfNaN)
+    _register(monkeypatch, "half_nan", _HalfNaN)
     cfg = make_cfg(cache_dir, "method.name=half_nan", n_samples=100)
     with pytest.raises(MethodContractError, match=r"method 'half_nan' broke the contract: the start of test load 0 "
                                                   r"has NaN or inf in x0 \(positions \[0\]\)"):
@@ -224,7 +233,7 @@ class _HalfCapped(Method):
 
 
 def test_failed_final_solve_recorded_and_not_averaged(cache_dir, tmp_path_factory, monkeypatch):
-    monkeypatch.setitem(methods_pkg.METHODS, "half_capped", _HalfCapped)
+    _register(monkeypatch, "half_capped", _HalfCapped)
     m, run_dir = run_in(tmp_path_factory, "half_capped", make_cfg(cache_dir, "method.name=half_capped"))
     df = pd.read_parquet(run_dir / "instances.parquet")
     failed = df[df["instance"] % 2 == 0]
