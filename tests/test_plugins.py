@@ -106,13 +106,21 @@ def test_the_check_refuses_the_first_unknown_method():
 
 
 def test_cli_unknown_method_exits_2_listing_the_known_ones(tmp_path):
+    """A method no one provides (here a name no plugin registers, so that the test holds where the
+    example plugin is installed too) is refused before any job runs, with the known methods."""
+    from acopfbench.core.plugins import plugin_methods
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-m", "acopfbench", "-m", "method=flat,nearest_neighbour", "case=22",
+    out = subprocess.run([sys.executable, "-m", "acopfbench", "-m", "method=flat,no_such_method", "case=22",
                           f"hydra.sweep.dir={tmp_path / 'sweep'}", f"tracking.uri=sqlite:///{tmp_path / 'm.db'}"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("acopfbench: error: method=nearest_neighbour: unknown method "
-                                                   "'nearest_neighbour'; known methods: baker2020"), out.stderr
-    assert "(no method plugin is installed)" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("acopfbench: error: method=no_such_method: unknown method "
+                                                   "'no_such_method'; known methods: baker2020"), out.stderr
+    installed = plugin_methods()
+    if installed:
+        for name, p in installed.items():
+            assert f"{name} (plugin {p.package} {p.version})" in lines[0]
+    else:
+        assert "(no method plugin is installed)" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing ran
