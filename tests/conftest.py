@@ -129,6 +129,25 @@ def once_per_session(tmp_path_factory, name: str, make: Callable[[Path], object]
         return json.loads(done.read_text())  # as the other callers get it
 
 
+def mlflow_store(tmp_path_factory, path: Path) -> str:
+    """The URI of an MLflow sqlite store at ``path``: a copy of an empty store whose tables this
+    session created once (MLflow's schema migrations take seconds per new file; a test of what a
+    run records needs a fresh store, not a fresh migration).  Tests of store creation itself (two
+    writers creating one file) and of a missing store do not use it."""
+    import shutil
+
+    def make(folder: Path) -> str:
+        from mlflow.tracking import MlflowClient
+        db = folder / "empty.db"
+        MlflowClient(tracking_uri=f"sqlite:///{db}").search_experiments()  # creates and migrates the tables
+        return str(db)
+
+    template = once_per_session(tmp_path_factory, "mlflow-empty-store", make)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(template, path)
+    return f"sqlite:///{path}"
+
+
 def _json_scalar(obj):
     if isinstance(obj, np.generic):  # a numpy scalar in a metrics dict
         return obj.item()

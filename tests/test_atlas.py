@@ -54,6 +54,7 @@ def test_atlas_grid_holds_every_network_method_and_fraction(monkeypatch):
         assert "method.output_map" not in p  # baker2020: the default mapping (labels)
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_atlas_jobs_run_the_settings_of_their_points(tmp_path):
     grid = atlas_grid()
     picks = [0, 3, 4, len(grid) - 1]  # WB2 flat, WB2 lagrangian[diffbound], WB2 baker2020, case118mod relabel lf1

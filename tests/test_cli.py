@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from acopfbench.app import cli
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,6 +39,7 @@ def test_shell_completion_lists_groups_and_options(tmp_path):
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_help_and_cfg_job_name_the_app_and_run_nothing(tmp_path):
     out = run(["--help"], tmp_path)
     assert out.returncode == 0 and "acopfbench is powered by Hydra" in out.stdout
@@ -48,6 +51,7 @@ def test_help_and_cfg_job_name_the_app_and_run_nothing(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_paper_experiment_without_multirun_is_refused(tmp_path):
     out = run(["experiment=paper", "tracking.enabled=false", f"hydra.run.dir={tmp_path / 'run'}"], tmp_path)
     assert out.returncode == 2

@@ -702,6 +702,7 @@ def _compose(tmp, *overrides):
                                              "parallel.n_jobs=1", "progress=false", *overrides])
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_run_metrics_unchanged_by_corrupted_cache(tmp_path, caplog):
     """End to end (experiment.run, method=flat, 22-bus, 40 samples): a cache whose samples shards
     were rewritten with f_global * 0.97 is rebuilt and the run's metrics equal the clean run's; a
@@ -855,6 +856,7 @@ def test_retry_landing_on_local_point_is_not_labelled_global(built, monkeypatch,
     assert s["branch1_failed"] == (3 if branch1_fails else 0)
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_retry_on_a_twin_point_is_judged_by_voltages(built, monkeypatch):
     """Two branches of equal nominal cost (the ring's loop flow circulating either way, the
     discovery's variant): a fallback of one that reaches the other's point has the right objective,
@@ -991,6 +993,7 @@ def test_need_local_with_two_optima(built, monkeypatch):
 
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_discovery_starts_are_shared_by_the_datasets_of_a_network(tmp_path):
     """Two datasets of one network that differ in their sampler share discovery's per-start
     results (the cache folder beside them): the second reads every start and finds the same optima."""

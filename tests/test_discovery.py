@@ -149,6 +149,7 @@ def _cli(*args):
                           timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_cli_json_case22():
     p = _cli("22", "--json")
     assert p.returncode == 0, p.stderr

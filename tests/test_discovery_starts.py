@@ -50,6 +50,7 @@ def test_22_does_not_escalate():
     assert res.rounds == 0 and set(res.strategies) == {"flat", "gaussian", "uniform", "winding"}
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 @needs_bukhsh
 def test_case9mod_escalates_and_every_optimum_is_a_kkt_point_of_the_original():
     net = _net(BUKHSH / "case9mod.m")
@@ -77,6 +78,7 @@ def test_case9mod_escalates_and_every_optimum_is_a_kkt_point_of_the_original():
     assert d["rounds"] == res.rounds and d["strategies"] == st
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 @needs_bukhsh
 def test_cache_resumes_and_parallel_equals_serial(tmp_path):
     net = _net(BUKHSH / "case9mod.m")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import mlflow_store
 from tests.test_bad_input import CASE22, CASE39, variant
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,9 +55,9 @@ def test_pyproject_scripts_are_the_ones_tested():
     assert scripts == {k: f"{m}:{f}" for k, (m, f) in SCRIPTS.items()}
 
 
-def _hydra_args(tmp_path: Path) -> list[str]:
+def _hydra_args(tmp_path: Path, tmp_path_factory) -> list[str]:
     return [f"hydra.run.dir={tmp_path / 'run'}", f"data.cache_dir={tmp_path / 'datasets'}",
-            f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+            f"tracking.uri={mlflow_store(tmp_path_factory, tmp_path / 'mlflow.db')}"]
 
 
 @pytest.mark.parametrize("name", ["acopfbench", "acopfbench-build-data"])
@@ -66,11 +67,11 @@ def _hydra_args(tmp_path: Path) -> list[str]:
     ("override-typo", ("data.n_sample: no such setting; did you mean data.n_samples?",)),
     ("island", ("form an island", "no reference bus")),
 ])
-def test_hydra_apps_exit_2_with_one_line(tmp_path, name, probe, words):
+def test_hydra_apps_exit_2_with_one_line(tmp_path, tmp_path_factory, name, probe, words):
     island = variant(tmp_path, CASE22, "mpc.branch([11 22],11) = 0;", name="island.m")
     args = {"settings": ["case=118", "model.lr=-1"], "added-typo": ["case=118", "++data.n_sampels=20"],
             "override-typo": ["case=118", "data.n_sample=20"], "island": [f"case={island}"]}[probe]
-    p = script(name, *args, *_hydra_args(tmp_path), cwd=tmp_path)
+    p = script(name, *args, *_hydra_args(tmp_path, tmp_path_factory), cwd=tmp_path)
     one_line(p, *words)
     assert not (tmp_path / "datasets").exists()  # refused before any dataset folder was made
 

@@ -82,6 +82,7 @@ def test_a_warm_start_needs_a_successful_solve(net22):
         lag.solve(r.lam_p, r.lam_q, warm=bad)
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_continuation_dataset_records_each_targets_start(tmp_path, net22):
     from acopfbench.data.dataset import build_dataset
     spec = DatasetSpec(net22, n_samples=6, certificate=False, shard_size=3, lagrangian_solve="continuation")

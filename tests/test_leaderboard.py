@@ -21,6 +21,7 @@ from acopfbench.bench import metrics
 from acopfbench.reporting import leaderboard
 from acopfbench.reporting.paper_report import generate_leaderboard
 
+from tests.conftest import mlflow_store
 from tests.test_seeds import acopf_instances
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,7 +35,7 @@ CELLS = {("22", "flat"): SEEDS5, ("22", "nearest_neighbour"): SEEDS5, ("22", "la
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     root = tmp_path_factory.mktemp("leaderboard")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = mlflow_store(tmp_path_factory, root / "mlflow.db")
     client = MlflowClient(tracking_uri=uri)
     exp = client.create_experiment("acopfbench", artifact_location=str(root / "artifacts"))
     rng = np.random.default_rng(3)
@@ -138,6 +139,7 @@ def test_the_figure_and_its_data(board):
     assert "![leaderboard](fig_leaderboard.png)" in (out / "LEADERBOARD.md").read_text()
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_leaderboard_cli_writes_its_command_at_the_top(store, tmp_path):
     uri, _ = store
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}

@@ -21,6 +21,7 @@ def small_cfg(**kw):
     return TrainConfig(**{**base, **kw})
 
 
+@pytest.mark.slow  # a test of about 5 s: in make test-slow, so that make test stays under 3 min
 def test_fits_a_smooth_function():
     x, y = smooth_data(400, 0)
     model = MLPRegressor(small_cfg(hidden=(64, 64), max_epochs=300, patience=60))

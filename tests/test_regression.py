@@ -21,6 +21,9 @@ from pathlib import Path
 
 import pytest
 
+#: four in-process runs of 300 samples (about 45 s): in `make test-slow`, which `.ci/run` runs after `make test`
+pytestmark = pytest.mark.slow
+
 BASELINE = Path(__file__).with_name("regression_baseline.json")
 CONF = Path(__file__).resolve().parent.parent / "conf"
 POINTS = [("lagrangian", 0.0), ("lagrangian", 1.0), ("baker2020", 0.0), ("baker2020", 1.0)]

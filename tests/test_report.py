@@ -20,6 +20,7 @@ from acopfbench.core.errors import ReportError
 from acopfbench.reporting import paper_report as report
 from acopfbench.reporting.paper_report import TwoBus, generate
 
+from tests.conftest import mlflow_store
 from tests.test_tracking import four_job_sweep  # noqa: F401  (the shared, session-cached sweep)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,6 +33,7 @@ def generated(four_job_sweep, tmp_path_factory):  # noqa: F811
     return generate(uri, "acopfbench", out), out, uri, sweep
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_figures_and_their_data_are_written(generated):
     res, out, _, _ = generated
     for stem in ("fig_22bus_cost_ratio", "fig_2bus_geometry"):
@@ -48,6 +50,7 @@ def test_figures_and_their_data_are_written(generated):
     assert len(pd.read_csv(out / "fig_22bus_cost_ratio.csv")) == 4
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_cost_ratio_csv_holds_the_tracked_numbers(generated):
     _, out, uri, sweep = generated
     data = pd.read_csv(out / "fig_22bus_cost_ratio.csv")
@@ -67,6 +70,7 @@ def test_cost_ratio_csv_holds_the_tracked_numbers(generated):
     assert np.isfinite(baker.pf_cost_ratio_mean).all()
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_report_md_has_a_row_per_run(generated):
     res, out, _, _ = generated
     text = Path(res["report"]).read_text()
@@ -82,6 +86,7 @@ def test_report_md_has_a_row_per_run(generated):
     assert (out / "runs.csv").exists() and len(pd.read_csv(out / "runs.csv")) == 4
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_report_of_one_sweep(generated, tmp_path):
     _, _, uri, sweep = generated
     parent = (sweep / "mlflow_parent_run_id").read_text().strip()
@@ -91,6 +96,7 @@ def test_report_of_one_sweep(generated, tmp_path):
         generate(uri, "acopfbench", tmp_path / "c", sweep="no-such-sweep")
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_report_of_a_missing_experiment_says_so(generated, tmp_path):
     _, _, uri, _ = generated
     with pytest.raises(ReportError, match="no MLflow experiment 'nope'"):
@@ -147,6 +153,7 @@ def test_lagrangian_at_the_local_multiplier_points_to_the_global_solution():
     assert _argmin(lambda t: tb.L_mu(t, mug)) == pytest.approx(thg, abs=1e-3)
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_geometry_figure_data_are_the_curves(generated):
     _, out, _, _ = generated
     tb = TwoBus()
@@ -175,6 +182,7 @@ def test_fig_2bus_info_matches(tmp_path):
 # the CLI
 # ------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_report_cli(generated, tmp_path):
     _, _, uri, _ = generated
     out_dir = tmp_path / "cli-report"
@@ -199,6 +207,7 @@ def test_report_cli_rejects_a_typo(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_report_of_a_sweep_is_logged_to_its_parent_run(generated, tmp_path):
     from mlflow.tracking import MlflowClient
     _, _, uri, sweep = generated
@@ -226,7 +235,7 @@ def seeded_sweep(tmp_path_factory):
 
     from tests.test_seeds import acopf_instances, pf_instances
     root = tmp_path_factory.mktemp("seeded")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = mlflow_store(tmp_path_factory, root / "mlflow.db")
     client = MlflowClient(tracking_uri=uri)
     exp = client.create_experiment("acopfbench", artifact_location=str(root / "artifacts"))
     parent = client.create_run(exp, tags={"acopfbench.kind": "sweep"}, run_name="sweep grid")

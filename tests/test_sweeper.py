@@ -81,6 +81,7 @@ def test_every_paper_job_saves_the_settings_it_runs(tmp_path):
     assert ran == PAPER_GRID
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_paper_jobs_match_the_grid_points_in_process(tmp_path):
     """Each job's saved config equals the in-process application of its grid point."""
     from hydra import compose
@@ -119,6 +120,7 @@ def test_grid_point_selects_by_index(tmp_path):
     assert got == [("118", "lagrangian", 0.5), ("118", "baker2020", 1.0)]
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_a_sweep_without_grid_is_the_basic_sweep(tmp_path):
     jobs = compose_sweep(tmp_path, ["method=lagrangian,baker2020", "local_frac=0.0,1.0"])
     got = {(c.method.name, c.local_frac) for c in (OmegaConf.load(j / ".hydra" / "config.yaml") for j in jobs)}

@@ -14,6 +14,8 @@ from acopfbench.app.schema import register
 from acopfbench.bench.experiment import RunOutcome
 from acopfbench.bench.tracked_job import config_hash, tracked_run
 
+from tests.conftest import mlflow_store
+
 register()
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,8 +43,8 @@ def _outcome(calls):
     return work
 
 
-def test_skip_finished_runs_a_job_once(tmp_path, capsys):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_skip_finished_runs_a_job_once(tmp_path, tmp_path_factory, capsys):
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     over = ["method=flat", f"tracking.uri={uri}", "tracking.skip_finished=true"]
     cfg = _cfg(*over)
     calls: list = []

@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from acopfbench.tracking import tracker as tracking
 from acopfbench.tracking.tracker import PARENT_FILE, Tracker
 
-from tests.conftest import once_per_session, shared_cache  # noqa: F401  (shared_cache: test_launchers)
+from tests.conftest import mlflow_store, once_per_session, shared_cache  # noqa: F401  (shared_cache: test_launchers)
 
 REPO = Path(__file__).resolve().parents[1]
 UNREACHABLE = "http://127.0.0.1:9"  # the discard port: nothing listens there
@@ -49,9 +49,9 @@ def all_runs(uri: str, experiment: str = "acopfbench"):
 # one Tracker run
 # ------------------------------------------------------------------------------------------------
 
-def test_tracker_logs_params_metrics_artifacts_and_finishes(tmp_path, monkeypatch):
+def test_tracker_logs_params_metrics_artifacts_and_finishes(tmp_path, tmp_path_factory, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    uri = sqlite_uri(tmp_path / "store" / "mlflow.db")
+    uri = mlflow_store(tmp_path_factory, tmp_path / "store" / "mlflow.db")
     tr = Tracker(True, uri, "unit")
     assert tr.enabled
     rid = tr.start("r1", tags={"case": "22", "acopfbench.kind": "job"})
@@ -235,7 +235,7 @@ def four_job_sweep(tmp_path_factory):
         t0 = time.perf_counter()
         out = cli(["-m", "acopfbench", "-m", *FOUR_JOBS, f"hydra.sweep.dir={root / 'sweep'}",
                    f"data.cache_dir={shared_cache(tmp_path_factory)}",
-                   f"tracking.uri={sqlite_uri(root / 'mlflow.db')}"], cwd=root)
+                   f"tracking.uri={mlflow_store(tmp_path_factory, root / 'mlflow.db')}"], cwd=root)
         seconds = time.perf_counter() - t0
         assert out.returncode == 0, out.stderr[-3000:]
         (root / "stdout.txt").write_text(out.stdout)
@@ -247,6 +247,7 @@ def four_job_sweep(tmp_path_factory):
     return root / "sweep", sqlite_uri(root / "mlflow.db"), done["seconds"]
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_four_job_sweep_one_parent_four_children(four_job_sweep):
     sweep, uri, _ = four_job_sweep
     client, runs = all_runs(uri)
@@ -277,6 +278,7 @@ def test_four_job_sweep_one_parent_four_children(four_job_sweep):
     assert grid == {(m, lf) for m in ("lagrangian", "baker2020") for lf in (0.0, 1.0)}
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_four_job_sweep_reproduces_the_22bus_claim(four_job_sweep):
     _, uri, _ = four_job_sweep
     _, runs = all_runs(uri)
@@ -287,6 +289,7 @@ def test_four_job_sweep_reproduces_the_22bus_claim(four_job_sweep):
     assert by[("baker2020", 1.0)]["cost_ratio_mean"] >= 1.2
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_four_job_sweep_leaves_nothing_in_cwd(four_job_sweep):
     sweep, _, _ = four_job_sweep
     root = sweep.parent
@@ -297,16 +300,18 @@ def test_four_job_sweep_leaves_nothing_in_cwd(four_job_sweep):
     assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == ["0", "1", "2", "3"]
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_four_job_sweep_duration(four_job_sweep):
     _, _, seconds = four_job_sweep
     assert seconds < 120, f"the 4-job sweep took {seconds:.0f} s"
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_sweep_with_a_failing_job_goes_on_and_reports_it(tmp_path_factory, tmp_path):
     """The failed job does not stop the sweep; the sweep then exits 1, its parent run is FAILED and
     tagged with the count, and summary.csv says which job failed (issue 18)."""
     sweep = tmp_path / "sweep"
-    uri = sqlite_uri(tmp_path / "mlflow.db")
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     out = cli(["-m", "acopfbench", "-m", "case=22,nope", "data.n_samples=40", "data.certificate=false",
                "model.max_epochs=3", f"hydra.sweep.dir={sweep}", f"data.cache_dir={shared_cache(tmp_path_factory)}",
                f"tracking.uri={uri}"], cwd=tmp_path)
@@ -359,8 +364,9 @@ def test_an_ended_sweep_lists_no_job_as_running_and_reports_its_failures(tmp_pat
     close_open_sweep("KILLED")  # nothing open: a no-op
 
 
+@pytest.mark.slow  # an end-to-end run of 6-17 s: in make test-slow, so that make test stays under 3 min
 def test_single_run_failure_exits_nonzero(tmp_path_factory, tmp_path):
-    uri = sqlite_uri(tmp_path / "mlflow.db")
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     out = cli(["-m", "acopfbench", "case=nope", f"hydra.run.dir={tmp_path / 'run'}",
                f"data.cache_dir={shared_cache(tmp_path_factory)}", f"tracking.uri={uri}"], cwd=tmp_path)
     assert out.returncode != 0
@@ -449,7 +455,7 @@ def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path):
 # ------------------------------------------------------------------------------------------------
 
 def test_input_error_in_a_single_run_exits_2_with_one_line(tmp_path_factory, tmp_path):
-    uri = sqlite_uri(tmp_path / "mlflow.db")
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     out = cli(["-m", "acopfbench", "case=nope.m", f"hydra.run.dir={tmp_path / 'run'}",
                f"data.cache_dir={shared_cache(tmp_path_factory)}", f"tracking.uri={uri}"], cwd=tmp_path)
     assert out.returncode == 2, out.stderr[-3000:]
@@ -467,6 +473,7 @@ def test_input_error_in_a_single_run_exits_2_with_one_line(tmp_path_factory, tmp
 # run records that follow MLflow's conventions
 # ------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_sweep_runs_carry_mlflows_standard_tags_and_the_environment(four_job_sweep):
     _, uri, _ = four_job_sweep
     client, runs = all_runs(uri)
@@ -487,6 +494,7 @@ def test_sweep_runs_carry_mlflows_standard_tags_and_the_environment(four_job_swe
         assert p["env.ipopt"].count(".") == 2  # e.g. 3.14.19
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_training_curves_and_stage_times_are_logged_as_produced(four_job_sweep):
     sweep, uri, _ = four_job_sweep
     client, runs = all_runs(uri)
@@ -507,6 +515,7 @@ def test_training_curves_and_stage_times_are_logged_as_produced(four_job_sweep):
         assert run.data.metrics[key] >= 0.0, key
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_sweep_summary_table_is_printed_and_written(four_job_sweep):
     sweep, _, _ = four_job_sweep
     summary = pd.read_csv(sweep / tracking.SUMMARY_FILE)
@@ -520,6 +529,7 @@ def test_sweep_summary_table_is_printed_and_written(four_job_sweep):
     assert "4 of 4 jobs finished" in stdout and "cost_ratio_mean" in stdout
 
 
+@pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_job_log_tells_the_runs_story(four_job_sweep):
     sweep, _, _ = four_job_sweep
     text = (sweep / "0" / "acopfbench.log").read_text()

@@ -4,11 +4,14 @@ runs them before anything heavy is loaded).  Each method class takes its entry a
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from functools import partial
 
 from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 #: The Lagrangian variants (:data:`acopfbench.opf.lagrangian.VARIANTS`; a test holds them equal).
 VARIANTS = ("faithful", "box", "diffbound", "adaptive")
@@ -44,6 +47,30 @@ COMMON = ("params",)
 
 class UnknownMethodError(ConfigError):
     pass
+
+
+def known_methods() -> dict[str, str]:
+    """Every method a run can name -> where it comes from: ``built-in`` or ``plugin <package>
+    <version>`` (a plugin that reuses a built-in name is ignored, with a warning).  Read from the
+    settings list and the entry points, without importing any method (or torch)."""
+    from acopfbench.core.plugins import plugin_methods
+    out = {name: "built-in" for name in PARAMS}
+    for name, p in plugin_methods().items():
+        if name in PARAMS:
+            log.warning("plugin %s registers the built-in method name %r: ignored (the built-in runs)",
+                        p.package, name)
+            continue
+        out[name] = f"plugin {p.package} {p.version}"
+    return out
+
+
+def unknown_method_message(name: str) -> str:
+    known = known_methods()
+    builtin = sorted(n for n, w in known.items() if w == "built-in")
+    plugins = sorted(f"{n} ({w})" for n, w in known.items() if w != "built-in")
+    msg = f"unknown method {name!r}; known methods: {', '.join(builtin)}"
+    msg += f"; from plugins: {', '.join(plugins)}" if plugins else " (no method plugin is installed)"
+    return msg
 
 
 def method_checks(name) -> dict | None:

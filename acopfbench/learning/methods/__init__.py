@@ -4,12 +4,11 @@ and the methods installed by other packages through the entry-point group ``acop
 
 from __future__ import annotations
 
-import logging
-
 from acopfbench import __version__
 from acopfbench.core.errors import InputError
 from acopfbench.core.plugins import plugin_methods
-from acopfbench.learning.method_params import UnknownMethodError, check_method  # noqa: F401  (re-exported)
+from acopfbench.learning.method_params import (UnknownMethodError, check_method, known_methods,  # noqa: F401  (re-exported)
+                                              unknown_method_message)
 from acopfbench.learning.methods.baker2020 import Baker2020
 from acopfbench.learning.methods.base import Context, InstanceRecord, Method, Prediction
 from acopfbench.learning.methods.label_free import LabelFree
@@ -18,8 +17,6 @@ from acopfbench.learning.methods.lagrangian_relabel import LagrangianRelabel
 from acopfbench.learning.methods.oracle_label import LabelOracle
 from acopfbench.learning.methods.regression_pd import RegressionPD
 from acopfbench.learning.methods.baselines import DefaultStart, FlatStart, IterativeMethod, OracleStart, RandomStart, RegressionStart
-
-log = logging.getLogger(__name__)
 
 METHODS: dict[str, type[Method]] = {
     "lagrangian": LagrangianMethod,
@@ -39,28 +36,6 @@ METHODS: dict[str, type[Method]] = {
 
 class PluginLoadError(InputError):
     """An installed plugin's method class that cannot be imported or is no :class:`Method`."""
-
-
-def known_methods() -> dict[str, str]:
-    """Every method a run can name -> where it comes from: ``built-in`` or ``plugin <package>
-    <version>`` (a plugin that reuses a built-in name is ignored, with a warning)."""
-    out = {name: "built-in" for name in METHODS}
-    for name, p in plugin_methods().items():
-        if name in METHODS:
-            log.warning("plugin %s registers the built-in method name %r: ignored (the built-in runs)",
-                        p.package, name)
-            continue
-        out[name] = f"plugin {p.package} {p.version}"
-    return out
-
-
-def unknown_method_message(name: str) -> str:
-    known = known_methods()
-    builtin = sorted(n for n, w in known.items() if w == "built-in")
-    plugins = sorted(f"{n} ({w})" for n, w in known.items() if w != "built-in")
-    msg = f"unknown method {name!r}; known methods: {', '.join(builtin)}"
-    msg += f"; from plugins: {', '.join(plugins)}" if plugins else " (no method plugin is installed)"
-    return msg
 
 
 def get_method(name: str) -> type[Method]:
