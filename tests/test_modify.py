@@ -84,3 +84,37 @@ def test_the_parsed_case_carries_the_modifications(net22, tmp_path):
     assert back.fingerprint() == m.fingerprint()  # the file is the network solved, bit for bit
     assert net22.case.tables["bus"][0, 11] != 1.1 or net22.case.tables["bus"][0, 12] != 0.9  # original intact
     assert any("acopfbench modify" in s for s in m.case.modifications)
+
+
+# ------------------------------------------------------------------------------------------------
+# through the commands
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, args", [
+    ("acopfbench-solve", ["22", "--modify", "[{vm: 0.9}]"]),
+    ("acopfbench-discover", ["22", "--modify", "[{vm: 0.9}]"]),
+    ("acopfbench", ["method=flat", "case=22", "modify=[{vm: 0.9}]", "tracking.enabled=false"]),
+])
+def test_a_bad_modification_exits_2_with_one_line(tmp_path, name, args):
+    from tests.test_entry_points import one_line, script
+    extra = [f"hydra.run.dir={tmp_path / 'run'}", f"data.cache_dir={tmp_path / 'datasets'}"] if name == "acopfbench" else []
+    p = script(name, *args, *extra, cwd=tmp_path)
+    one_line(p, "modify[0].vm=0.9: expected a pair")
+    assert not (tmp_path / "datasets").exists()  # nothing built
+
+
+def test_wb5_with_wider_voltage_bounds_has_three_optima(tmp_path):
+    """WB5 with every bus's voltage bounds widened to [0.9, 1.1] (a modification, no edited file):
+    discovery finds three optima, the worst 117.32 % above the global (the archive's count and spread
+    for the network it describes: KNOWN_OPTIMA.md's WB5mod row, 3 optima, 117.32 %)."""
+    import json
+
+    from tests.conftest import shared_case
+    from tests.test_entry_points import script
+    wb5 = shared_case("bukhsh/WB5.m")
+    p = script("acopfbench-discover", str(wb5), "--modify", "[{vm: [0.9, 1.1]}]", "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout)
+    objs = sorted(o["objective"] for o in out["optima"])
+    assert len(objs) == 3, objs
+    assert round(100 * (objs[-1] / objs[0] - 1), 2) == 117.32
