@@ -118,3 +118,26 @@ def test_wb5_with_wider_voltage_bounds_has_three_optima(tmp_path):
     objs = sorted(o["objective"] for o in out["optima"])
     assert len(objs) == 3, objs
     assert round(100 * (objs[-1] / objs[0] - 1), 2) == 117.32
+
+
+@pytest.mark.slow  # two runs, each labelling its own small dataset (about 30 s)
+def test_runs_with_different_modifications_get_their_own_datasets_and_params(tmp_path_factory, tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    from tests.conftest import mlflow_store
+    from tests.test_entry_points import script
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
+    cache = tmp_path / "datasets"
+    for i, mods in enumerate(("[{load: 0.95}]", "[{load: 0.9}]")):
+        p = script("acopfbench", "method=flat", "case=22", f"modify={mods}", "data.n_samples=20",
+                   "data.certificate=false", f"data.cache_dir={cache}", f"tracking.uri={uri}",
+                   f"hydra.run.dir={tmp_path / f'run{i}'}", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr[-3000:]
+    folders = sorted(d.name for d in cache.iterdir() if d.is_dir() and d.name.startswith("case22loop"))
+    assert len(folders) == 2, folders  # two cache keys
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name("acopfbench")
+    runs = client.search_runs([exp.experiment_id])
+    assert {r.data.params["modify"] for r in runs} == {'[{"load": 0.9}]', '[{"load": 0.95}]'}
+    names = {r.info.run_name for r in runs}
+    assert len(names) == 2 and all(n.startswith("22+") and n.endswith("-flat-lf0.00-s0") for n in names), names
