@@ -88,7 +88,10 @@ def test_a_sweep_with_broken_methods_goes_on_and_records_them_failed(broken_plug
                           "data.n_samples=40", "data.certificate=false", f"data.cache_dir={cache_dir}",
                           f"tracking.uri={uri}", f"hydra.sweep.dir={tmp_path / 'sweep'}", "parallel.n_jobs=1"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-3000:]
+    # the sweep goes on past its failed jobs, then says so: exit 1 and the count (README, "Sweeps that report")
+    assert out.returncode == 1, out.stderr[-3000:]
+    assert out.stderr.strip().splitlines()[-1].startswith("acopfbench: 2 of 3 jobs of the sweep did not finish "
+                                                          "(2 FAILED, 0 KILLED;"), out.stderr[-3000:]
     client = MlflowClient(tracking_uri=uri)
     exp = client.get_experiment_by_name("acopfbench")
     runs = {r.data.tags.get("method"): r for r in client.search_runs([exp.experiment_id])

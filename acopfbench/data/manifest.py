@@ -192,8 +192,11 @@ class Manifest:
                     self._compact_locked()
 
     def compact(self) -> None:
-        """Fold the journal into a new manifest.json and empty it."""
+        """Fold the journal into a new manifest.json and empty it; nothing is written where the
+        journal is empty and manifest.json is whole (a finished dataset that is only read)."""
         with self._lock():
+            if self._journal_stamp()[1] == 0 and self.read_file()[1] is None and (self.root / MANIFEST).exists():
+                return
             self._compact_locked()
 
     def _compact_locked(self) -> None:
