@@ -103,6 +103,7 @@ def test_a_bad_modification_exits_2_with_one_line(tmp_path, name, args):
     assert not (tmp_path / "datasets").exists()  # nothing built
 
 
+@pytest.mark.slow  # discovery through the command (about 5 s): in make test-slow, so that make test stays under 3 min
 def test_wb5_with_wider_voltage_bounds_has_three_optima(tmp_path):
     """WB5 with every bus's voltage bounds widened to [0.9, 1.1] (a modification, no edited file):
     discovery finds three optima, the worst 117.32 % above the global (the archive's count and spread
