@@ -56,6 +56,7 @@ def store(tmp_path_factory):
             params = {"case": case, "method": method, "local_frac": 0.0, "seed": s,
                       "method_package": "acopfbench-nn" if plugin else "acopfbench",
                       "method_package_version": "0.1.0", "data.cache_dir": f"/tmp/{s}",
+                      "model.seed": s,  # a run logs its seed twice: the networks are seeded with it
                       "model.lr": 0.01 if (case, method) == ("39", "flat") and s < 2 else 0.001}
             client.log_batch(r.info.run_id, params=[Param(k, str(v)) for k, v in params.items()],
                              metrics=[Metric(k, float(v), 0, 0) for k, v in m.items()

@@ -51,7 +51,7 @@ def latest(rows: list[dict], keys: list[str]) -> pd.DataFrame:
 #: the params of a run that are its configuration's settings (the flattened run config), and those
 #: among them that do not change its results or name the seed
 CONFIG_PARAMS = ("case", "local_frac", "method.", "model.", "data.", "solver.", "other_case_defaults.", "grid_point")
-NOT_POINT = ("data.cache_dir", "seed")
+NOT_POINT = ("data.cache_dir", "seed", "model.seed")  # model.seed: the run's seed, as the networks take it
 
 
 def point_key(params: dict) -> str:
