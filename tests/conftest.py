@@ -257,11 +257,12 @@ def export22(tmp_path_factory):
     from acopfbench.grid.cases import load_case
     root = tmp_path_factory.mktemp("export22")
     net = load_case("22")
-    ds = build_dataset(DatasetSpec(net=net, n_samples=60, shard_size=60), cache_dir=root / "cache", n_jobs=2,
-                       progress=False)
+    # labelled once per session in the shared cache (the other xdist worker reads it there)
+    ds = build_dataset(DatasetSpec(net=net, n_samples=60, shard_size=60), cache_dir=shared_cache(tmp_path_factory),
+                       n_jobs=1, progress=False)
     folder = root / "ds"
     info = export_dataset(ds, net, folder, ExportSettings(), EXPORT22_SOFTWARE)
-    return SimpleNamespace(ds=ds, net=net, cache=root / "cache", folder=folder, info=info)
+    return SimpleNamespace(ds=ds, net=net, cache=shared_cache(tmp_path_factory), folder=folder, info=info)
 
 
 # ------------------------------------------------------------------------------------------------

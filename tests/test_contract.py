@@ -46,7 +46,8 @@ def _cfg(cache_dir, method, *extra):
 
 
 @pytest.mark.parametrize("method, error, says", [
-    ("wrong_shape", MethodContractError, "the start of test load 0 has x0 of 65 entries, expected 66"),
+    pytest.param("wrong_shape", MethodContractError, "the start of test load 0 has x0 of 65 entries, expected 66",
+                 marks=pytest.mark.slow),  # also in the slow sweep test below; in make test-slow to keep make test under 3 min
     ("too_few", MethodContractError, "predict returned 3 starts for 4 test loads"),
     ("nan_start", MethodContractError, "the start of test load 2 has NaN or inf in x0 (positions [3])"),
     ("raises", MethodError, "failed in fit: RuntimeError: boom in fit"),

@@ -60,13 +60,18 @@ def _hydra_args(tmp_path: Path, tmp_path_factory) -> list[str]:
             f"tracking.uri={mlflow_store(tmp_path_factory, tmp_path / 'mlflow.db')}"]
 
 
-@pytest.mark.parametrize("name", ["acopfbench", "acopfbench-build-data"])
-@pytest.mark.parametrize("probe, words", [
-    ("settings", ("model.lr=-1.0: expected a finite number > 0",)),
-    ("added-typo", ("data.n_sampels=20: no such setting; did you mean data.n_samples?",)),
-    ("override-typo", ("data.n_sample: no such setting; did you mean data.n_samples?",)),
-    ("island", ("form an island", "no reference bus")),
-])
+PROBE_WORDS = {
+    "settings": ("model.lr=-1.0: expected a finite number > 0",),
+    "added-typo": ("data.n_sampels=20: no such setting; did you mean data.n_samples?",),
+    "override-typo": ("data.n_sample: no such setting; did you mean data.n_samples?",),
+    "island": ("form an island", "no reference bus"),
+}
+
+
+# the island refused inside an acopfbench run (after MLflow starts it: 10 s) is in make test-slow
+@pytest.mark.parametrize("probe, words, name", [
+    pytest.param(probe, words, name, marks=[pytest.mark.slow] if (probe, name) == ("island", "acopfbench") else [])
+    for probe, words in PROBE_WORDS.items() for name in ("acopfbench", "acopfbench-build-data")])
 def test_hydra_apps_exit_2_with_one_line(tmp_path, tmp_path_factory, name, probe, words):
     island = variant(tmp_path, CASE22, "mpc.branch([11 22],11) = 0;", name="island.m")
     args = {"settings": ["case=118", "model.lr=-1"], "added-typo": ["case=118", "++data.n_sampels=20"],

@@ -93,7 +93,8 @@ def test_the_parsed_case_carries_the_modifications(net22, tmp_path):
 @pytest.mark.parametrize("name, args", [
     ("acopfbench-solve", ["22", "--modify", "[{vm: 0.9}]"]),
     ("acopfbench-discover", ["22", "--modify", "[{vm: 0.9}]"]),
-    ("acopfbench", ["method=flat", "case=22", "modify=[{vm: 0.9}]", "tracking.enabled=false"]),
+    pytest.param("acopfbench", ["method=flat", "case=22", "modify=[{vm: 0.9}]", "tracking.enabled=false"],
+                 marks=pytest.mark.slow),  # a run refused inside (6 s): in make test-slow
 ])
 def test_a_bad_modification_exits_2_with_one_line(tmp_path, name, args):
     from tests.test_entry_points import one_line, script
