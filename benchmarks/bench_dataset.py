@@ -10,14 +10,16 @@ certificate ``data.certificate``: the rigorous SOC bound) into a fresh cache dir
 wall time, loads per second, and the peak resident memory of the whole process tree (parent and
 worker processes, sampled every 0.2 s), the CPU seconds of that tree (user + system; on a
 machine shared with other jobs, CPU seconds / cores estimates the wall time alone), and the profile of the build: the solver seconds summed
-over all workers per phase (ACOPF labels, certificate solve + proof, partial-Lagrangian targets)
-and the Lagrangian's median iterations.  Prints a markdown table and appends it to
+over all workers per phase (ACOPF labels, certificate solve + proof, partial-Lagrangian targets),
+the Lagrangian's median iterations, and the discovery's wall time (its starts and escalation rounds) apart from the
+rest of the build.  Prints a markdown table and appends it to
 benchmarks/RESULTS_dataset.md with the machine, the command and the 1-minute load average.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -127,6 +129,7 @@ def main() -> int:
                            certificate=dc.certificate if args.certificate is None else args.certificate,
                            lagrangian_solve=args.lagrangian_solve or defaults.get("lagrangian_solve", "flat"))
         cache = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="acopfbench-bench-"))
+        load_before = os.getloadavg()[0]
         mon = PeakRSS()
         mon.start()
         t0 = time.perf_counter()
@@ -137,6 +140,7 @@ def main() -> int:
         t = psutil.Process().cpu_times()
         mon.cpu[os.getpid()] = t.user + t.system
         s = ds.summary()
+        disc = json.loads((Path(ds.path) / "branches.json").read_text())  # the discovery's own record
         sol, smp = ds.solutions, ds.samples
         lag_t = sum(float(sol[c].sum()) for c in sol if c.startswith("lag_") and c.endswith("_time_s"))
         lag_it = [float(sol.loc[sol[c] >= 0, c].median()) for c in sol
@@ -148,7 +152,9 @@ def main() -> int:
                      "case": net.name, "loads": n, "branches": s["n_branches"], "wall_s": wall,
                      "loads_per_s": n / wall, "peak_rss_mb": mon.peak / 2**20,
                      "all_branches": s["samples_with_all_branches"], "certified": s.get("certified_share"),
-                     "variants": ",".join(spec.lagrangian_variants) + f" ({spec.lagrangian_solve})"})
+                     "variants": ",".join(spec.lagrangian_variants) + f" ({spec.lagrangian_solve})",
+                     "disc_s": float(disc.get("time_s", float("nan"))), "disc_starts": disc.get("starts"),
+                     "disc_rounds": disc.get("rounds"), "load_before": load_before})
         print(rows[-1], flush=True)
         if args.compare_joint:
             compare_joint(ds, net, args.compare_joint)
@@ -156,13 +162,16 @@ def main() -> int:
             shutil.rmtree(cache, ignore_errors=True)
     head = ("| case | loads | branches | wall time [s] | loads/s | peak RSS, all processes [MB] | "
             "CPU s, all processes | loads with all branches | certificate | certified share | max gap | Lagrangian variants | "
-            "solver s: ACOPF / certificate / Lagrangian | Lagrangian iters (median) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "solver s: ACOPF / certificate / Lagrangian | Lagrangian iters (median) | "
+            "discovery: wall s, starts, rounds | after discovery: wall s | load avg before |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     body = "\n".join(f"| {r['case']} | {r['loads']} | {r['branches']} | {r['wall_s']:.0f} | {r['loads_per_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['cpu_s']:.0f} | {r['all_branches']} | {r['cert']} | "
                      f"{r['certified'] if r['certified'] is not None else float('nan'):.3f} | "
                      f"{r['gap_max']:.2e} | {r['variants']} | {r['acopf_cpu_s']:.0f} / {r['cert_cpu_s']:.0f} / "
-                     f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} |"
+                     f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} | "
+                     f"{r['disc_s']:.0f}, {r['disc_starts']}, {r['disc_rounds']} | {r['wall_s'] - r['disc_s']:.0f} | "
+                     f"{r['load_before']:.1f} |"
                      for r in rows)
     meta = (f"Machine: {os.cpu_count()} cores ({cpu_model()}), {psutil.virtual_memory().total / 2**30:.0f} GiB; "
             f"{time.strftime('%Y-%m-%d')}; `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_dataset.py "

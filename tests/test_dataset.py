@@ -982,7 +982,7 @@ def test_need_local_with_single_optimum(tmp_path, monkeypatch):
     spec = DatasetSpec(load_case("39"), n_samples=10, shard_size=10, certificate=False, lagrangian_variants=(),
                        discovery={"seed": 0, "n_gaussian": 2, "n_uniform": 2, "windings": [], "n_pairs": 0})
     with pytest.raises(DatasetError, match=r"single optimum at nominal load .*discovery tried 5 starts.*"
-                                           r"local_frac > 0 cannot be served.*escalate_below=0\.8.*acopfbench\.discover"):
+                                           r"local_frac > 0 cannot be served.*data\.discovery\.max_rounds.*acopfbench\.discover"):
         build_dataset(spec, cache_dir=tmp_path, n_jobs=1, progress=False, need_local=True)
 
 

@@ -23,24 +23,31 @@ def net22():
 
 
 def test_default_22_bus_keys_unchanged(net22):
-    # the datasets made before the rigorous certificate (data.certificate=true, the legacy IPOPT SOC
-    # bound) keep their keys; the default (rigorous SOC, issue 11) has its own, pinned here
+    # pinned since the datasets' discovery became the escalated one (every discovery setting in the
+    # key; before: 61d03cd8b9ca4886 legacy, 94363c7c03cb077d soc, 24d2d3c5d9f1b659 none); the legacy
+    # IPOPT SOC bound (data.certificate=true), the default rigorous SOC and no certificate each have their own
     legacy = DatasetSpec(net22, certificate=True)
-    assert legacy.key() == "61d03cd8b9ca4886"
-    assert legacy.variant_key("faithful") == "725fe090fe11"
+    assert legacy.key() == "fb87cb60e1adef92"
+    assert legacy.variant_key("faithful") == "342ae7a46ddb"
     spec = DatasetSpec(net22)
     assert spec.certificate == "soc"
-    assert spec.key() == "94363c7c03cb077d"
-    assert spec.variant_key("faithful") == "6658e7535670"
+    assert spec.key() == "04d2e243f52342d2"
+    assert spec.variant_key("faithful") == "738ffbfed35a"
     plain = DatasetSpec(net22, certificate=False)
-    assert plain.key() == "24d2d3c5d9f1b659"
-    assert plain.variant_key("faithful") == "40db13044f04"
+    assert plain.key() == "d33fd6b0ef609c61"
+    assert plain.variant_key("faithful") == "0a800d4e46df"
+    # the base search alone (data.discovery.escalate_below=-1): the keys the datasets had before
+    base = {"discovery": DiscoverySettings(escalate_below=-1).as_dict()}
+    assert DatasetSpec(net22, certificate=True, **base).key() == "61d03cd8b9ca4886"
+    assert DatasetSpec(net22, **base).key() == "94363c7c03cb077d"
+    assert DatasetSpec(net22, **base).variant_key("faithful") == "6658e7535670"
+    assert DatasetSpec(net22, certificate=False, **base).key() == "24d2d3c5d9f1b659"
 
 
 def test_content_names_relaxation_version_and_discovery_defaults(net22):
     content = DatasetSpec(net22).content()
     assert content["relaxation"]["version"] == RELAXATION_VERSION == 1
-    assert content["discovery"] == {"seed": 0, "n_gaussian": 20, "n_uniform": 20, "windings": [1], "n_pairs": 0}
+    assert content["discovery"]["escalate_below"] == 0.8 and content["discovery"]["n_walk"] == 120
     assert json.dumps(content["discovery"], sort_keys=True) == json.dumps(DiscoverySettings().as_dict(), sort_keys=True)
     assert DatasetSpec(net22, certificate=False).content()["relaxation"] is None
 

@@ -20,6 +20,7 @@ from acopfbench.discovery.search import adjacency, discover, fundamental_cycles,
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
 CASE39_OPT = 41864.1774
 CASE118MOD_GLOBAL, CASE118MOD_LOOPFLOW = 129625.026, 195695.5
+CASE118MOD_MIDDLE = 177984.33  # first found by the escalation's walk
 
 
 @functools.lru_cache(maxsize=None)
@@ -74,12 +75,14 @@ def test_case39_single_optimum():
 
 
 @pytest.mark.slow
-def test_case118mod_global_and_loop_flow():
-    """case118mod: the certified global optimum and the loop-flow optimum, which only a winding
-    start reaches (random restarts all land on the global one)."""
+def test_case118mod_global_loop_flow_and_the_walks_optimum():
+    """case118mod, the default (escalated) discovery: the certified global optimum, the loop-flow
+    optimum, which only a winding start reaches (random restarts all land on the global one), and
+    the intermediate optimum the walk finds: the archive's three."""
     res = _discover("118")
     objs = [o.objective for o in res.optima]
-    assert objs[0] == pytest.approx(CASE118MOD_GLOBAL, rel=1e-6)
+    assert len(objs) == 3 and objs[0] == pytest.approx(CASE118MOD_GLOBAL, rel=1e-6)
+    assert objs[1] == pytest.approx(CASE118MOD_MIDDLE, rel=1e-6) and res.optima[1].found_by in ("walk", "limits")
     assert any(o == pytest.approx(CASE118MOD_LOOPFLOW, rel=1e-5) for o in objs[1:])
     loop = next(o for o in res.optima if o.objective == pytest.approx(CASE118MOD_LOOPFLOW, rel=1e-5))
     assert loop.found_by.startswith("winding")

@@ -37,8 +37,12 @@ def _net(path):
     return load_case(str(path))
 
 
-def test_settings_dict_keeps_its_form_and_validates():
-    assert DiscoverySettings().as_dict() == {"seed": 0, "n_gaussian": 20, "n_uniform": 20, "windings": [1], "n_pairs": 0}
+def test_settings_dict_holds_every_setting_and_validates():
+    d = DiscoverySettings().as_dict()
+    assert d == {"seed": 0, "n_gaussian": 20, "n_uniform": 20, "windings": [1], "n_pairs": 0, "escalate_below": 0.8,
+                 "max_rounds": 3, "n_box": 20, "n_objective": 20, "n_perturb": 3, "n_limits": 6, "n_exclude": 12,
+                 "n_walk": 120}
+    assert DiscoverySettings.from_dict(d) == DiscoverySettings()
     assert DiscoverySettings(n_box=5).as_dict()["n_box"] == 5
     assert DiscoverySettings.from_dict({"max_rounds": 1}).max_rounds == 1
     with pytest.raises(ConfigError, match=r"data\.discovery\.n_box=-1: expected a number >= 0"):
@@ -196,9 +200,13 @@ def test_walk_tasks_have_their_own_cache_digest():
     assert task_digest(nlp, Task("box", 3, 0), pd, qd) == task_digest(nlp, Task("box", 3, 0, toggle=()), pd, qd)
 
 
-def test_escalated_settings_name_the_walk_so_older_escalated_caches_are_not_reused():
-    assert "n_walk" not in DiscoverySettings().as_dict()
-    assert DiscoverySettings(escalate_below=0.8).as_dict()["n_walk"] == 120
+def test_the_default_discovery_escalates_with_the_walk_as_the_command_does():
+    """A dataset's discovery and the ``discover`` command have one default: escalation with the walk."""
+    assert DiscoverySettings().escalate_below == ESCALATE_BELOW == 0.8
+    assert DiscoverySettings().as_dict()["n_walk"] == 120
+    # the base search alone keeps the form of the datasets made while it was the default (their keys)
+    assert DiscoverySettings(escalate_below=-1).as_dict() == {"seed": 0, "n_gaussian": 20, "n_uniform": 20,
+                                                              "windings": [1], "n_pairs": 0}
 
 
 @needs_bukhsh

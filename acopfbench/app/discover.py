@@ -4,7 +4,7 @@
                                        [--escalate RATE | --no-escalate] [--rounds N] [--jobs N] [--cache DIR]
 
 Escalates by default (``--escalate``, :data:`ESCALATE_BELOW`; ``--no-escalate``: the base search
-only, what a dataset's discovery runs).  Prints the optima sorted by objective, with their gap to the best, the strategy that first found
+only), with the same settings as a dataset's discovery.  Prints the optima sorted by objective, with their gap to the best, the strategy that first found
 each and how many starts reached it, then each strategy's budget (starts, converged, time) and hits
 per optimum (``--json``: :meth:`DiscoveryResult.to_dict`: ``{"case", "optima": [...], "starts",
 "strategies", "rounds", "time_s", ...}``).  ``--cache DIR`` keeps every start's result in DIR, so
@@ -18,11 +18,10 @@ from __future__ import annotations
 import sys
 
 from acopfbench.app.cli import OneLineParser, non_negative_int
+from acopfbench.discovery.settings import DiscoverySettings
 
-#: The command's escalation threshold (its default, the one the counts in the README used).  The
-#: command escalates by default; a dataset's discovery (``data.discovery``) escalates only when
-#: asked (``data.discovery.escalate_below=0.8``), since escalation is part of the dataset's key.
-ESCALATE_BELOW = 0.8
+#: The escalation threshold of the command and of a dataset's discovery (``data.discovery``): one default.
+ESCALATE_BELOW = DiscoverySettings().escalate_below
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
                      help=f"escalate when fewer than RATE (default {ESCALATE_BELOW}) of the base starts converge "
                           "or an optimum has a single hit (the default; 0: only on a single hit)")
     esc.add_argument("--no-escalate", dest="escalate", action="store_const", const=-1.0,
-                     help="the base search only (what a dataset's discovery runs by default)")
+                     help="the base search only (data.discovery.escalate_below=-1 in a run)")
     ap.add_argument("--rounds", type=non_negative_int, default=d.max_rounds, help="most escalation rounds")
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: 1 below 30 buses, else all)")
     ap.add_argument("--cache", default=None, help="folder of per-start results to resume from")

@@ -306,7 +306,8 @@ def _branches(spec: DatasetSpec, store: DatasetStore, branches_ok: bool, progres
         raise DatasetError(
             f"{spec.net.name}: the network has a single optimum at nominal load ({branches[0].objective:.2f} $/h; "
             f"discovery tried {info.get('starts')} starts, {info.get('converged')} converged), so local_frac > 0 "
-            f"cannot be served: run with local_frac=0, or escalate the search (data.discovery.escalate_below=0.8; "
+            f"cannot be served: run with local_frac=0, or widen the search (data.discovery.max_rounds, "
+            f"data.discovery.n_box, ...; "
             f"`python -m acopfbench.discover {spec.net.source or spec.net.name}` shows what it finds)")
     return branches
 

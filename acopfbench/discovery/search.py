@@ -14,8 +14,8 @@ power-flow solutions).  So the **base search** is:
                 taking the angle of its nearest cycle bus;
 ``winding_pair`` two cycles wound at once (a seeded sample of pairs).
 
-**Escalation** (``escalate_below=0.8``; :func:`discover` and a dataset's ``data.discovery`` run
-without it unless asked, the ``discover`` command with it unless ``--no-escalate``).  Where the base search looks unreliable, fewer than ``escalate_below`` (e.g. 80 %) of
+**Escalation** (``escalate_below=0.8``, the default of :func:`discover`, of a dataset's
+``data.discovery`` and of the ``discover`` command; negative, or ``--no-escalate``: off).  Where the base search looks unreliable, fewer than ``escalate_below`` (e.g. 80 %) of
 its starts converged or some optimum was reached by a single start (judged only on a base of at
 least :data:`MIN_BASE_STARTS` starts), rounds of the other strategies of
 :mod:`acopfbench.discovery.strategies` follow: ``box`` (every variable uniform in its bounds, IPOPT

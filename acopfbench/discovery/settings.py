@@ -10,8 +10,7 @@ from dataclasses import dataclass, field
 
 from acopfbench.core.errors import ConfigError
 
-#: Settings of the base search: always written by :meth:`DiscoverySettings.as_dict` (the rest only
-#: where they differ from their defaults, so the default dict, part of every dataset key, keeps its form).
+#: Settings of the base search (the rest are the escalation's).
 BASE_SETTINGS = ("seed", "n_gaussian", "n_uniform", "windings", "n_pairs")
 
 
@@ -33,7 +32,7 @@ class DiscoverySettings:
     n_uniform: int = 20
     windings: list[int] = field(default_factory=lambda: [1])
     n_pairs: int = 0
-    escalate_below: float = -1.0  # off; 0.8: escalate below 80 % converged base starts
+    escalate_below: float = 0.8  # escalate below 80 % converged base starts; negative: never
     max_rounds: int = 3
     n_box: int = 20
     n_objective: int = 20
@@ -43,13 +42,17 @@ class DiscoverySettings:
     n_walk: int = 120
 
     def as_dict(self) -> dict:
-        """The settings as a JSON-serialisable dict (the form of ``data.discovery``): the base
-        settings always, the escalation's where they differ from their defaults, and ``n_walk``
-        whenever escalation is on (the walk strategy joined the rounds after datasets had been
-        built with escalation: theirs keep their key, a new build gets its own)."""
-        d, default = dataclasses.asdict(self), dataclasses.asdict(DiscoverySettings())
-        return {k: v for k, v in d.items()
-                if k in BASE_SETTINGS or v != default[k] or (k == "n_walk" and self.escalate_below >= 0)}
+        """The settings as a JSON-serialisable dict (the form of ``data.discovery``, part of every
+        dataset key).  Escalating (the default): every setting, base and escalation.  The base search
+        alone (``escalate_below < 0``): the base settings and the escalation's that differ from their
+        defaults, the form every dataset had while the base search was the datasets' default, so that
+        ``data.discovery.escalate_below=-1`` finds the datasets, and reproduces the results, made then."""
+        d = dataclasses.asdict(self)
+        if self.escalate_below >= 0:
+            return d
+        default = dataclasses.asdict(DiscoverySettings())
+        return {k: v for k, v in d.items() if k in BASE_SETTINGS or (k not in ("escalate_below", "n_walk")
+                                                                      and v != default[k])}
 
     @classmethod
     def from_dict(cls, d: Mapping, where: str = "data.discovery") -> "DiscoverySettings":

@@ -10,9 +10,14 @@
 # reports/ were made; the default mapping (labels) is the fair one for unbounded generators.
 # The Lagrangian targets from the flat start (data.lagrangian_solve=flat), as the committed reports/
 # were made; the 118-bus default is the continuation solve (benchmarks/RESULTS_dataset.md).
+# The base discovery (data.discovery.escalate_below=-1: two 118-bus branches), as the committed reports/
+# were made; the datasets' default, the escalated discovery, gives case118mod its third optimum (the
+# paper's three): data.discovery.escalate_below=0.8 on the command line.
 # One job alone: python -m acopfbench experiment=paper case=118 method=lagrangian local_frac=0.75
 data:
   lagrangian_solve: flat
+  discovery:
+    escalate_below: -1.0
 grid:
   - {case: "22", method: lagrangian, local_frac: 0.0}
   - {case: "22", method: lagrangian, local_frac: 0.25}
