@@ -212,6 +212,22 @@ def test_dual_cone_moves_are_exact():
     assert z[0] == pytest.approx(0.5, rel=1e-15)
     inside = np.array([2.0, 0.3, 0.4])
     assert np.array_equal(_into_soc(inside), inside)
+    # the floating-point shortcut decides only what the exact test would: on vectors at, just inside and
+    # just outside the cone's boundary (one ulp), and with tiny and huge entries, the same output
+    from acopfbench.certify import proof
+    rng = np.random.default_rng(0)
+    for scale in (1e-200, 1e-3, 1.0, 1e120, 1e200):
+        for _ in range(200):
+            unit = rng.normal(size=int(rng.integers(1, 5)))
+            tail, t = unit * scale, float(np.sqrt(np.dot(unit, unit))) * scale  # ||tail||, within rounding
+            for z0 in (t, math.nextafter(t, 0), math.nextafter(t, math.inf), t * (1 + 1e-13), t * (1 + 1e-11)):
+                z = np.concatenate([[z0], tail])
+                fast = _into_soc(z)
+                with pytest.MonkeyPatch.context() as mp:
+                    mp.setattr(proof, "_soc_holds_in_floats", lambda t, tail: False)
+                    exact = _into_soc(z)
+                assert np.array_equal(fast, exact), (z0, tail)
+                assert Fraction(fast[0]) ** 2 >= sum(Fraction(v) ** 2 for v in fast[1:])
     # an indefinite 2 x 2 (svec: z00, sqrt2 z01, z11) gets a factor of a PSD neighbour
     l = _psd_factor(np.array([1.0, np.sqrt(2) * 1.0000001, 1.0]), 2)
     assert np.allclose(l @ l.T, [[1, 1], [1, 1]], atol=1e-6)

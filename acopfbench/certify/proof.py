@@ -82,19 +82,50 @@ def dual_in_cone(blocks, offsets, z) -> list[tuple[str, object]]:
     return out
 
 
+#: Relative margin of the floating-point test of :func:`_into_soc`: far above the rounding error of
+#: a sum of squares of a few doubles (about 2 n u), so that the test passing proves the inequality.
+_SOC_FAST_MARGIN = 1e-12
+
+
+def _soc_holds_in_floats(t: float, tail: np.ndarray) -> bool:
+    """A sufficient floating-point test of ``t^2 >= sum(tail^2)`` (``t >= 0``): True only where it
+    holds exactly.  With every magnitude in [1e-150, 1e150] (no overflow, no underflow of the
+    largest square) the float sum of squares is within ``2 n u`` of the exact one, ``fl(t t)`` within
+    ``u`` of ``t^2``, so ``fl(t t) >= fl(s) (1 + 1e-12)`` implies the exact inequality.  False means
+    "not shown": the exact test decides."""
+    if not tail.size or not np.any(tail):
+        return True
+    amax = float(np.max(np.abs(tail)))
+    if not (1e-150 <= amax and t < 1e150 and amax < 1e150) or len(tail) > 1000:
+        return False
+    return t * t >= float(np.dot(tail, tail)) * (1.0 + _SOC_FAST_MARGIN)
+
+
 def _into_soc(z: np.ndarray) -> np.ndarray:
-    """``z`` with its first entry raised until ``z_0 >= ||z_1:||`` holds exactly."""
+    """``z`` with its first entry raised until ``z_0 >= ||z_1:||`` holds exactly (decided in floating
+    point where :func:`_soc_holds_in_floats` proves it, else in exact arithmetic)."""
     z = z.copy()
+    if _soc_holds_in_floats(max(float(z[0]), 0.0), z[1:]):
+        z[0] = max(float(z[0]), 0.0)
+        return z
     tail = Fraction(0)
     for v in z[1:].tolist():
         tail += Fraction(v) ** 2
     t = max(float(z[0]), 0.0)
     if t < 0 or Fraction(t) ** 2 < tail:
-        t = _ceil_float(Fraction(math.sqrt(float(tail))))
+        t = _ceil_float(_sqrt_above(tail))
         while Fraction(t) ** 2 < tail:
             t = math.nextafter(t, math.inf)
     z[0] = t
     return z
+
+
+def _sqrt_above(q: Fraction) -> Fraction:
+    """A rational just above ``sqrt(q)`` (``q > 0``; integer square root with at least 64 bits),
+    whatever the magnitude (a float square root underflows below 1e-308 and overflows above 1e308)."""
+    prod = q.numerator * q.denominator
+    k = max(0, 64 - prod.bit_length() // 2)
+    return Fraction(math.isqrt(prod << (2 * k)) + 1, q.denominator << k)
 
 
 def _psd_factor(zsvec: np.ndarray, n: int) -> np.ndarray:
@@ -130,10 +161,14 @@ def _stacked_dual(blocks, offsets, parts, b_all):
     z_scale_parts = []
     row_base = 0
     a_rows, a_cols, a_vals, b_list = [], [], [], []
+    # the vector blocks over one exponent at once (the shared exponent is the largest per block anyway)
+    vec = [val for what, val in parts if what == "vec"]
+    vec_n, vec_k = _dyadic(np.concatenate(vec)) if vec else (np.empty(0, dtype=object), 0)
+    at = 0
     for blk, (off, size), (what, val) in zip(blocks, offsets, parts):
         if what == "vec":
-            n, k = _dyadic(val)
-            z_scale_parts.append((n, k))
+            z_scale_parts.append((vec_n[at:at + len(val)], vec_k))
+            at += len(val)
             a_rows.append(row_base + blk.rows)
             b_list.append(b_all[off:off + size])
             row_base += size
