@@ -8,7 +8,10 @@ For each network (a file of ``$ACOPFBENCH_CASES/bukhsh``, or a bundled name): di
 (SOC, then the chordal SDP) gives a lower bound; SCIP then gets the best optimum as its first
 incumbent and the certificate's bound as a cut on the cost (``--no-start``/``--no-cut`` leave them
 out), with a time limit.  Each network's record is kept in ``runs/bench_global/<case>.json``
-(resumable: a network already done is not rerun); the table goes to ``benchmarks/RESULTS_global.md``.
+(resumable: a network already done is not rerun); the table goes to ``benchmarks/RESULTS_global.md``, the
+records, by network, to ``benchmarks/RESULTS_global.json`` (the atlas's global-solver column).  A name of
+an atlas variant (``WB5+vm0.9_1.1``, :data:`acopfbench.reporting.atlas_inputs.VARIANT_MODIFICATIONS`) is that
+file with its modifications.
 """
 
 from __future__ import annotations
@@ -33,11 +36,16 @@ from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 BUKHSH = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "bukhsh"
 STATE = ROOT / "runs" / "bench_global"
 OUT = Path(__file__).with_name("RESULTS_global.md")
+OUT_JSON = Path(__file__).with_name("RESULTS_global.json")
 
 
 def network(name: str):
-    f = BUKHSH / f"{name}.m"
-    return load_case(str(f) if f.is_file() else name)
+    """A file of the archive, a bundled name, or an atlas variant (``WB5+vm0.9_1.1``: file + modifications)."""
+    from acopfbench.grid.modify import apply_modifications
+    from acopfbench.reporting.atlas_inputs import VARIANT_MODIFICATIONS
+    base, mods = VARIANT_MODIFICATIONS.get(name, (name, None))
+    f = BUKHSH / f"{base}.m"
+    return apply_modifications(load_case(str(f) if f.is_file() else base), mods)
 
 
 def run_one(name: str, time_limit: float, use_start: bool, use_cut: bool) -> dict:
@@ -95,7 +103,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[bench_global] {name}: lower {r['lower_bound']:.4f}, best {r['best']:.4f}, gap {r['gap']:.2e}, "
               f"{r['status']}, {r['time_s']:.0f} s", flush=True)
         records.append(r)
-    OUT.write_text(table(records))
+    # every record kept so far, by network (the atlas's global-solver column reads it), and their table
+    known = json.loads(OUT_JSON.read_text()) if OUT_JSON.is_file() else {}
+    known.update({r["case"]: r for r in records})
+    OUT_JSON.write_text(json.dumps(known, indent=1, sort_keys=True, default=str) + "\n")
+    OUT.write_text(table(list(known.values())))
     return 0
 
 

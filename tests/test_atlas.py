@@ -24,6 +24,10 @@ TRAINED = ("lagrangian", "lagrangian[diffbound]", "baker2020", "regression", "la
 # the issue's table (eleven archive networks) and the bundled case39, written out independently
 ISSUE_NETWORKS = {"WB2", "WB3", "WB5", "LMBM3", "case22loop", "case30loopmod", "WB5mod", "case9mod", "case39mod1",
                   "case39mod2", "case118mod", "case39"}
+# issue 19: the networks as the archive's table describes them where the file differs (file + modifications)
+ARCHIVE_AS_DESCRIBED = {"WB5+vm0.9_1.1": ("WB5", [{"vm": [0.9, 1.1]}], "WB5mod"),
+                        "case9mod+qmin-3": ("case9mod", [{"qmin": -3}], "case9mod"),
+                        "case39mod1+load0.9": ("case39mod1", [{"load": 0.9}], "case39mod1")}
 
 
 def atlas_grid() -> list[dict]:
@@ -42,15 +46,21 @@ def test_atlas_grid_holds_every_network_method_and_fraction(monkeypatch):
     # (relative; test_cases_dir_follows_the_environment checks the variable)
     monkeypatch.delenv("ACOPFBENCH_CASES", raising=False)
     grid = atlas_grid()
-    seen = {(ar.network_name(p["case"]), _label(p), float(p["local_frac"])) for p in grid}
-    want = {(n, m, 0.0) for n in ISSUE_NETWORKS for m in ("flat", "random") + TRAINED}
-    want |= {(n, m, 1.0) for n in ISSUE_NETWORKS - {"case39"} for m in TRAINED}
+    seen = {(ar.network_name(p["case"], p.get("modify")), _label(p), float(p["local_frac"])) for p in grid}
+    networks = ISSUE_NETWORKS | set(ARCHIVE_AS_DESCRIBED)
+    want = {(n, m, 0.0) for n in networks for m in ("flat", "random") + TRAINED}
+    want |= {(n, m, 1.0) for n in networks - {"case39"} for m in TRAINED}
     assert seen == want
-    assert len(grid) == len(want) == 139
-    assert set(ar.ARCHIVE) == ISSUE_NETWORKS
+    assert len(grid) == len(want) == 175
+    assert set(ar.ARCHIVE) == set(ar.NETWORKS) == networks
     for p in grid:
         assert not str(p["case"]).startswith("/"), p  # no machine's absolute path
         assert p["case"] in ("22", "39", "118") or p["case"].endswith(f"bukhsh/{ar.network_name(p['case'])}.m")
+        name = ar.network_name(p["case"], p.get("modify"))
+        if name in ARCHIVE_AS_DESCRIBED:
+            file, mods, row = ARCHIVE_AS_DESCRIBED[name]
+            assert (ar.network_name(p["case"]), p["modify"]) == (file, mods)
+            assert ar.ARCHIVE[name] == ar.ARCHIVE[row] and "archive" in ar.AS_DESCRIBED[name]
         assert "method.output_map" not in p  # baker2020: the default mapping (labels)
 
 
@@ -83,7 +93,8 @@ def test_archive_counts_are_the_issues():
     assert got["WB5mod"] == (3, 117.32) and got["case9mod"] == (4, 50.80)
     assert got["case39mod1"] == (2, 115.48) and got["case39mod2"] == (16, 0.53)
     assert got["case118mod"] == (3, 50.97) and got["LMBM3"][0] == 5 and got["case30loopmod"][0] == 3
-    assert sum(e.n_optima for n, e in ar.ARCHIVE.items() if n != "case39") == 44  # "the archive's 44 optima"
+    assert sum(e.n_optima for n, e in ar.ARCHIVE.items()
+               if n != "case39" and n not in ar.ARCHIVE_VARIANTS) == 44  # "the archive's 44 optima"
 
 
 def test_parse_args_names_a_bad_key():
@@ -140,7 +151,7 @@ def test_report_from_synthetic_runs(tmp_path):
     cfg = parse_args([f"report.out_dir={out}", "certify=false"])
     path = atlas.generate(cfg, runs=runs)
     text = path.read_text()
-    assert "| case22loop | 22 | 2 / 2 | 30.63 / 30.63 | not computed | 1.000 | 43, 36, 1.3 | - | 4538.80, 5929.14 | 0123456 |" in text
+    assert "| case22loop | the file's (the archive's words agree) | 22 | 2 / 2 | 30.63 / 30.63 | not computed | not run | 1.000 | 43, 36, 1.3 | - | 4538.80, 5929.14 | 0123456 |" in text
     assert "| network | flat | lagrangian | baker2020 | lagrangian_relabel |" in text  # methods that ran
     assert "| case22loop | 1.00 | 1.00 / 0.25 | 0.10 / - | 1.00 / **DatasetError** |" in text
     assert "| case22loop | 0 | 4.0 | 10.0 | 2.50 | 5 / 19 | 1.00 |" in text
@@ -184,3 +195,21 @@ def test_certify_nominal_case22loop_by_soc():
     c = ar.certify_nominal("22", 4538.80093)
     assert c.certified and c.kind == "soc"
     assert 0 <= c.gap <= 1e-4  # RESULTS_certificate.md: 2.66e-10 with the exact label
+
+
+def test_a_runs_network_name_carries_its_modifications_as_mlflow_logs_them():
+    """The ``modify`` param as a run logs it (JSON) names the archive variant; none, or an empty list, the file."""
+    assert ar.network_name("../shared/cases/bukhsh/WB5.m", '[{"vm": [0.9, 1.1]}]') == "WB5+vm0.9_1.1"
+    assert ar.network_name("../shared/cases/bukhsh/case9mod.m", '[{"qmin": -3}]') == "case9mod+qmin-3"
+    assert ar.network_name("../shared/cases/bukhsh/case39mod1.m", '[{"load": 0.9}]') == "case39mod1+load0.9"
+    assert ar.network_name("22", "[]") == ar.network_name("22") == "case22loop"
+
+
+def test_the_global_solvers_records_are_read_by_network(tmp_path):
+    """The atlas's global-solver column reads ``benchmarks/RESULTS_global.json`` (bench_global.py's records)."""
+    g = ar.global_result("case9mod")
+    assert g is not None and g["proved"] is False and g["lower_bound"] < g["best"]  # SCIP left the gap open
+    f = tmp_path / "g.json"
+    f.write_text(json.dumps({"WB2": {"proved": True, "lower_bound": 877.78, "gap": 0.0}}))
+    assert ar.global_result("WB2", f)["proved"] and ar.global_result("WB3", f) is None
+    assert ar.global_result("WB2", tmp_path / "absent.json") is None

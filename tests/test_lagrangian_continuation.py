@@ -29,7 +29,7 @@ def net22():
 def test_flat_keys_unchanged_and_continuation_has_its_own(net22):
     flat = DatasetSpec(net22)
     assert flat.lagrangian_solve == "flat"
-    assert flat.variant_key("faithful") == "6658e7535670"  # as pinned in test_dataspec.py
+    assert flat.variant_key("faithful") == "738ffbfed35a"  # as pinned in test_dataspec.py
     assert "solve" not in flat.variant_content("faithful")
     cont = DatasetSpec(net22, lagrangian_solve="continuation")
     assert cont.key() == flat.key()  # the labels are the same; only the targets differ

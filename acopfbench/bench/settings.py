@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
-from acopfbench.data.spec import LAGRANGIAN_SOLVES, certificate_choice, check_count
-from acopfbench.data.trainset import check_local_frac, check_test_frac, min_samples
+from acopfbench.data.checks import (LAGRANGIAN_SOLVES, certificate_choice, check_count, check_local_frac,
+                                    check_test_frac, min_samples)
 from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.opf.start import BASELINE_KINDS
 

@@ -21,6 +21,8 @@ from acopfbench.certify import relaxation
 from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS, WARM_START_OPTIONS
 from acopfbench.discovery.search import DiscoverySettings
 from acopfbench.core.errors import ConfigError
+from acopfbench.data.checks import (CERTIFICATE_CHOICES, LAGRANGIAN_SOLVES,  # noqa: F401  (re-exported)
+                                     certificate_choice, check_count)
 from acopfbench.grid.network import Network
 from acopfbench.certify.relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
 
@@ -37,9 +39,6 @@ ANCHOR_SAMPLES = 4
 #: How much lower (relative) a candidate anchor's L_mu must be than what the anchors kept so far
 #: reach from it by continuation, for it to add a basin.
 ANCHOR_RTOL = 1e-6
-
-#: ``data.lagrangian_solve``: ``flat`` (every target from the fixed flat start) or ``continuation``.
-LAGRANGIAN_SOLVES = ("flat", "continuation")
 
 #: 2: page checksums and manifest.json (files of schema 1 carry neither and are not reused)
 SCHEMA_VERSION = 2
@@ -125,35 +124,6 @@ class DatasetSpec:
     def variant_key(self, variant: str) -> str:
         """Cache key of one variant's Lagrangian targets (covers the labels' key)."""
         return _hash(self.variant_content(variant), 12)
-
-
-#: The values of ``data.certificate`` (besides false and the legacy true).
-CERTIFICATE_CHOICES = ("soc", "sdp")
-
-
-def check_count(key: str, value) -> int:
-    """``data.n_samples`` or ``data.shard_size`` (``key``): an integer >= 1, else :class:`ConfigError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the number of load samples"
-                          f"{' per Parquet shard' if key == 'data.shard_size' else ''})")
-    return int(value)
-
-
-def certificate_choice(value) -> bool | str:
-    """``data.certificate`` normalised: "soc" or "sdp" (rigorous), False (none), True (legacy,
-    not rigorous); a :class:`ConfigError` naming the key and the valid values otherwise."""
-    if value is None or isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, str):
-        v = value.strip().lower()
-        if v in CERTIFICATE_CHOICES:
-            return v
-        if v in ("false", "none", "off", "no", ""):
-            return False
-        if v in ("true", "soc_ipopt"):
-            return True
-    raise ConfigError(f"data.certificate={value!r}: expected one of {', '.join(CERTIFICATE_CHOICES)} (a rigorous "
-                      f"lower bound per sample), false (none) or true (the legacy IPOPT SOC bound, not rigorous)")
 
 
 def _hash(content: dict, n: int) -> str:

@@ -7,7 +7,6 @@ label are skipped (counted in ``info``); the test split is always labelled globa
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -15,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.core.errors import ConfigError, DatasetError
+from acopfbench.data.checks import _sizes, check_local_frac, check_test_frac, min_samples  # noqa: F401  (re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -38,34 +38,7 @@ class TrainingSet:
     info: dict
 
 
-def _sizes(n: int, test_frac: float) -> tuple[int, int]:
-    n_test = int(round(test_frac * n))
-    return n - n_test, n_test
 
-
-def min_samples(test_frac: float) -> int:
-    """The fewest samples whose split at ``test_frac`` leaves at least one training and one test
-    sample (``n_test = round(test_frac * n)``)."""
-    n = max(2, math.floor(0.5 / max(min(test_frac, 1 - test_frac), 1e-12)) - 1)
-    while min(_sizes(n, test_frac)) < 1:
-        n += 1
-    return n
-
-
-def check_local_frac(value) -> float:
-    """``local_frac`` as a float, or :class:`ConfigError` outside [0, 1]."""
-    if not 0.0 <= float(value) <= 1.0:
-        raise ConfigError(f"local_frac={value}: expected a share in [0, 1] "
-                          "(the fraction of training loads labelled with a strictly local solution)")
-    return float(value)
-
-
-def check_test_frac(value) -> float:
-    """``data.test_frac`` as a float, or :class:`ConfigError` outside (0, 1)."""
-    if not 0.0 < float(value) < 1.0:
-        raise ConfigError(f"data.test_frac={value!r}: expected a share in (0, 1) "
-                          "(the share of samples held out for testing)")
-    return float(value)
 
 
 def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> tuple[int, int]:

@@ -62,19 +62,70 @@ ARCHIVE: dict[str, ArchiveEntry] = {
     "case118mod": ArchiveEntry(3, 50.97, _INDEX),
 }
 
-#: The atlas's networks in the order of its grid (conf/experiment/atlas.yaml): by size.
-NETWORKS = list(ARCHIVE)
+#: The networks defined as the archive's table describes them where the shipped file differs: the
+#: atlas's name (file + :func:`acopfbench.grid.modify.label`) -> the archive row it is.
+ARCHIVE_VARIANTS: dict[str, str] = {"WB5+vm0.9_1.1": "WB5mod", "case9mod+qmin-3": "case9mod",
+                                    "case39mod1+load0.9": "case39mod1"}
+ARCHIVE.update({name: ARCHIVE[row] for name, row in ARCHIVE_VARIANTS.items()})
+
+#: Each archive variant as file + modifications (the atlas grid's ``case`` and ``modify``).
+VARIANT_MODIFICATIONS: dict[str, tuple[str, list[dict]]] = {
+    "WB5+vm0.9_1.1": ("WB5", [{"vm": [0.9, 1.1]}]),
+    "case9mod+qmin-3": ("case9mod", [{"qmin": -3}]),
+    "case39mod1+load0.9": ("case39mod1", [{"load": 0.9}]),
+}
+
+#: The global solver's records (``benchmarks/bench_global.py``: SCIP at nominal load), by network.
+GLOBAL_RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "RESULTS_global.json"
+
+
+def global_result(name: str, path: Path | None = None) -> dict | None:
+    """The global solver's record of network ``name`` (lower bound, gap, proved, time, SCIP
+    version), None where it was not run (or the file is absent, as in an installed package)."""
+    f = Path(path or GLOBAL_RESULTS)
+    if not f.is_file():
+        return None
+    return json.loads(f.read_text()).get(name)
+
+#: Per network: whether it is the archive's network or the file's, and why the two differ (the
+#: README's "Where the file and the archive differ" gives the measurements).
+AS_DESCRIBED: dict[str, str] = {
+    "WB5mod": "the file's: WB5mod.m changes Q bounds and costs; the archive's WB5mod (+-10 % voltage bounds) is "
+              "WB5+vm0.9_1.1",
+    "WB5+vm0.9_1.1": "the archive's WB5mod: WB5.m with vm in [0.9, 1.1], the table's words",
+    "case9mod": "the file's: Qmin = -5 MVAr (a statement after the tables), the archive's table says -3",
+    "case9mod+qmin-3": "the archive's words: case9mod.m with Qmin = -3 MVAr",
+    "case39mod1": "the file's: one optimum at its own load",
+    "case39mod1+load0.9": "case39mod1.m at 0.9x its load, where a second optimum exists (the archive lists two; "
+                          "its table does not say at which load)",
+}
+
+#: The atlas's networks in the order of its grid (conf/experiment/atlas.yaml): by size, each
+#: archive variant after its file.
+NETWORKS = ["WB2", "WB3", "WB5", "LMBM3", "WB5mod", "WB5+vm0.9_1.1", "case9mod", "case9mod+qmin-3", "case22loop",
+            "case30loopmod", "case39", "case39mod1", "case39mod1+load0.9", "case39mod2", "case118mod"]
 
 #: The methods of the atlas (labels as :func:`method_label` writes them), in table order.
 METHODS = ["flat", "random", "lagrangian", "lagrangian[diffbound]", "baker2020", "regression",
            "lagrangian_relabel"]
 
 
-def network_name(case: str) -> str:
+def network_name(case: str, modify=None) -> str:
     """The network's name of a run's ``case`` parameter: a bundled alias by its registry name, a
-    path by its file name (``../shared/cases/bukhsh/WB2.m`` -> ``WB2``)."""
+    path by its file name (``../shared/cases/bukhsh/WB2.m`` -> ``WB2``), with the label of its
+    modifications ``modify`` (the run's ``modify`` param: ``WB5+vm0.9_1.1``) where it has any."""
+    from acopfbench.grid.modify import label, normalise
     c = str(case)
-    return ALIASES.get(c, Path(c).stem if c.endswith(".m") else c)
+    name = ALIASES.get(c, Path(c).stem if c.endswith(".m") else c)
+    mods = normalise(modify)
+    return f"{name}+{label(mods)}" if mods else name
+
+
+def load_network(case: str, modify=None):
+    """The network a run solved: ``case`` read, its modifications ``modify`` applied."""
+    from acopfbench.grid.cases import load_case
+    from acopfbench.grid.modify import apply_modifications
+    return apply_modifications(load_case(case), modify or None)
 
 
 def atlas_sweeps(client, experiment_id: str, sweep: str | None) -> list[str]:
@@ -103,7 +154,8 @@ def run_row(r) -> dict:
     """One job run as a row: identity, status, error, provenance, the dataset it used, metrics."""
     p, tags = r.data.params, r.data.tags
     return {"run_id": r.info.run_id, "start_time": r.info.start_time, "status": r.info.status,
-            "network": network_name(p.get("case", "")), "case": p.get("case", ""), "method": method_label(p),
+            "network": network_name(p.get("case", ""), p.get("modify")), "case": p.get("case", ""),
+            "modify": p.get("modify") or "", "method": method_label(p),
             "local_frac": float(p.get("local_frac", "nan")), "seed": p.get("seed"),
             "n_samples": p.get("data.n_samples"), "error": tags.get("error", ""),
             "commit": tags.get("mlflow.source.git.commit", ""), "dirty": tags.get("acopfbench.git_dirty", ""),
@@ -191,12 +243,12 @@ class NominalCertificate:
     time_s: float
 
 
-def certify_nominal(case: str, f_global: float) -> NominalCertificate:
-    """Certify ``f_global`` ($/h) as the global optimum of ``case`` at nominal load (SOC, then the
-    chordal SDP where SOC does not certify); ``gap`` NaN where no bound was proved."""
-    from acopfbench.grid.cases import load_case
+def certify_nominal(case: str, f_global: float, modify=None) -> NominalCertificate:
+    """Certify ``f_global`` ($/h) as the global optimum of ``case`` (with ``modify`` applied) at
+    nominal load (SOC, then the chordal SDP where SOC does not certify); ``gap`` NaN where no bound
+    was proved."""
     from acopfbench.certify.certificate import Certifier
-    net = load_case(case)
+    net = load_network(case, modify)
     res, gap, ok = Certifier(net).certify(float(f_global))
     return NominalCertificate(certified=bool(ok), gap=float(gap), kind=str(res.kind), lower_bound=float(res.lower_bound),
                               time_s=float(res.solve_time_s + res.verify_time_s + res.build_time_s))

@@ -55,14 +55,15 @@ LOCAL_FRACS = (0.0, 1.0)
 def network_table(runs: pd.DataFrame, certify: bool = True) -> pd.DataFrame:
     """One row per network of the runs (in :data:`~acopfbench.reporting.atlas_inputs.NETWORKS` order, then any
     other): buses, optima and spread found against the archive, certificate, flat global rate."""
-    from acopfbench.grid.cases import load_case
     order = [n for n in ar.NETWORKS if n in set(runs.network)] + sorted(set(runs.network) - set(ar.NETWORKS))
     rows = []
     for name in order:
         sub = runs[runs.network == name]
         arch = ar.ARCHIVE.get(name)
         disc = ar.discovery_record(sub)
-        row = {"network": name, "buses": np.nan, "archive_optima": arch.n_optima if arch else np.nan,
+        mods = sub.modify.iloc[0] if "modify" in sub else None
+        row = {"network": name, "as_described": ar.AS_DESCRIBED.get(name, "the file's (the archive's words agree)"),
+               "buses": np.nan, "archive_optima": arch.n_optima if arch else np.nan,
                "archive_spread_pct": arch.spread_pct if arch and arch.spread_pct is not None else np.nan,
                "found_optima": disc.n_optima if disc else np.nan, "found_spread_pct": disc.spread_pct if disc else np.nan,
                "found_objectives": ", ".join(f"{o:.2f}" for o in disc.objectives) if disc else "",
@@ -72,12 +73,15 @@ def network_table(runs: pd.DataFrame, certify: bool = True) -> pd.DataFrame:
                "certified": "", "cert_gap": np.nan, "cert_kind": "", "commit": ar.discovery_version(sub),
                "dataset_build_s": float(pd.to_numeric(sub.get("dataset_build_time_s"), errors="coerce").max())}
         try:
-            row["buses"] = load_case(sub.case.iloc[0]).n_bus
+            row["buses"] = ar.load_network(sub.case.iloc[0], mods).n_bus
         except Exception as exc:  # a file moved since the run: say so, keep the row
             log.warning("atlas: cannot read %s for its bus count: %s", sub.case.iloc[0], exc)
         if certify and disc and disc.objectives:
-            c = ar.certify_nominal(sub.case.iloc[0], min(disc.objectives))
+            c = ar.certify_nominal(sub.case.iloc[0], min(disc.objectives), mods)
             row.update(certified="yes" if c.certified else "no", cert_gap=c.gap, cert_kind=c.kind)
+        g = ar.global_result(name)
+        row["global_solver"] = (f"{'proved' if g['proved'] else 'open'}: lower {g['lower_bound']:.2f}, gap "
+                                f"{g['gap']:.1e}, {g['time_s']:.0f} s, {g['scip_version']}" if g else "not run")
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -237,17 +241,20 @@ def markdown(nt: pd.DataFrame, mt: pd.DataFrame, rt: pd.DataFrame, fails: list[s
          "Optima and spread (worst over global) found by discovery at nominal load against the archive's "
          "(`acopfbench/reporting/atlas_inputs.py` ARCHIVE, sources there); *certified*: the global found is proved "
          "optimal at nominal load (rigorous bound from `acopfbench.certify.certificate.Certifier`, SOC then chordal SDP; "
-         "gap <= 1e-4); *flat*: the flat start's global rate over the test loads; *dataset*: the time to build "
+         "gap <= 1e-4); *global solver*: SCIP's spatial branch-and-bound on the rectangular-voltage QCQP at nominal load "
+         "(`benchmarks/bench_global.py`, its records in `benchmarks/RESULTS_global.json`: proved lower bound, gap to the best "
+         "optimum found, time; run where the chordal SDP does not certify); *flat*: the flat start's global rate over the test loads; *dataset*: the time to build "
          "its dataset (discovery, 300 labelled loads, Lagrangian targets); *commit*: that of the network's "
          "first run, which built its dataset, and the last commit before it that changed discovery.", "",
-         "| network | buses | optima found / archive | spread found / archive (%) | global certified (gap, relaxation) "
-         "| flat start global rate | discovery: starts, converged, time (s) | dataset (s) | optima found ($/h) | commit |",
-         "|---|---|---|---|---|---|---|---|---|---|"]
+         "| network | network as | buses | optima found / archive | spread found / archive (%) | global certified (gap, relaxation) "
+         "| global solver at nominal load | flat start global rate | discovery: starts, converged, time (s) | dataset (s) "
+         "| optima found ($/h) | commit |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for _, r in nt.iterrows():
         cert = f"{r.certified} ({_f(r.cert_gap, '{:.1e}')}, {r.cert_kind})" if r.certified else "not computed"
-        L.append(f"| {r.network} | {_f(r.buses, '{:.0f}')} | {_f(r.found_optima, '{:.0f}')} / "
+        L.append(f"| {r.network} | {r.as_described} | {_f(r.buses, '{:.0f}')} | {_f(r.found_optima, '{:.0f}')} / "
                  f"{_f(r.archive_optima, '{:.0f}')} | {_f(r.found_spread_pct, '{:.2f}')} / "
-                 f"{_f(r.archive_spread_pct, '{:.2f}')} | {cert} | {_f(r.flat_global_rate)} | "
+                 f"{_f(r.archive_spread_pct, '{:.2f}')} | {cert} | {r.global_solver} | {_f(r.flat_global_rate)} | "
                  f"{_f(r.discovery_starts, '{:.0f}')}, {_f(r.discovery_converged, '{:.0f}')}, "
                  f"{_f(r.discovery_time_s, '{:.1f}')} | {_f(r.dataset_build_s, '{:.0f}')} | {r.found_objectives or '-'} | {r.commit} |")
     methods = [m for m in ar.METHODS if m in set(mt.method)]

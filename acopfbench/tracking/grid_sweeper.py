@@ -45,7 +45,17 @@ def point_overrides(point: dict) -> list[str]:
 
 
 def _value(v) -> str:
-    return "null" if v is None else str(v)  # case=118: the schema keeps case a string
+    """``v`` in Hydra's override syntax: ``null``, a list ``[a,b]``, a mapping ``{k:v}`` (e.g.
+    ``modify=[{vm:[0.9,1.1]}]``), else its text (case=118: the schema keeps case a string)."""
+    if v is None:
+        return "null"
+    if OmegaConf.is_config(v):
+        v = OmegaConf.to_container(v)
+    if isinstance(v, dict):
+        return "{" + ",".join(f"{k}:{_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_value(x) for x in v) + "]"
+    return str(v)
 
 
 def _same(a, b) -> bool:

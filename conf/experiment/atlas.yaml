@@ -11,7 +11,8 @@
 # at most 200 epochs, no per-sample SOC certificate (the atlas certifies the global at nominal
 # load itself, by acopfbench.certify.certificate), paired baseline flat only (its global rate is the atlas's
 # "flat start" column). Networks ordered by size; select them by grid_point (index below) or by
-# case as written after resolution. 139 jobs.
+# case as written after resolution. 175 jobs: besides the files as shipped, three networks
+# as the archive's table describes them where the file differs (modify=..., acopfbench.grid.modify).
 data:
   n_samples: 300
   certificate: false
@@ -87,6 +88,19 @@ grid:
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5mod.m", method: baker2020, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5mod.m", method: regression, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5mod.m", method: lagrangian_relabel, local_frac: 1.0}
+  # WB5 with vm in [0.9, 1.1]: the archive's WB5mod (+-10 % voltage bounds)
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: flat, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: random, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian, local_frac: 0.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: baker2020, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: regression, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian_relabel, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian, local_frac: 1.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: baker2020, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: regression, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/WB5.m", modify: [{vm: [0.9, 1.1]}], method: lagrangian_relabel, local_frac: 1.0}
   # case9mod
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", method: flat, local_frac: 0.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", method: random, local_frac: 0.0}
@@ -100,6 +114,19 @@ grid:
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", method: baker2020, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", method: regression, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", method: lagrangian_relabel, local_frac: 1.0}
+  # case9mod with Qmin = -3 MVAr, as the archive's table says (the file: -5)
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: flat, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: random, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian, local_frac: 0.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: baker2020, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: regression, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian_relabel, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian, local_frac: 1.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: baker2020, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: regression, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case9mod.m", modify: [{qmin: -3}], method: lagrangian_relabel, local_frac: 1.0}
   # case22loop
   - {case: "22", method: flat, local_frac: 0.0}
   - {case: "22", method: random, local_frac: 0.0}
@@ -147,6 +174,19 @@ grid:
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", method: baker2020, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", method: regression, local_frac: 1.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", method: lagrangian_relabel, local_frac: 1.0}
+  # case39mod1 at 0.9x its load (a second optimum there)
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: flat, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: random, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian, local_frac: 0.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: baker2020, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: regression, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian_relabel, local_frac: 0.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian, local_frac: 1.0, method.variant: diffbound}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: baker2020, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: regression, local_frac: 1.0}
+  - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod1.m", modify: [{load: 0.9}], method: lagrangian_relabel, local_frac: 1.0}
   # case39mod2
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod2.m", method: flat, local_frac: 0.0}
   - {case: "${oc.env:ACOPFBENCH_CASES,../shared/cases}/bukhsh/case39mod2.m", method: random, local_frac: 0.0}
