@@ -16,6 +16,7 @@ from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from acopfbench.app.schema import register
+from tests.conftest import shared_cache
 from acopfbench.bench.experiment import run
 from acopfbench.core.errors import ConfigError, InputError, MethodContractError, MethodError
 
@@ -27,9 +28,7 @@ CONF_DIR = REPO / "conf"
 
 @pytest.fixture(scope="session")
 def cache_dir(tmp_path_factory):
-    d = tmp_path_factory.getbasetemp() / "acopfbench-datasets"
-    d.mkdir(exist_ok=True)
-    return d
+    return shared_cache(tmp_path_factory)  # the session's, shared by every worker (tests/conftest.py)
 
 
 @pytest.fixture

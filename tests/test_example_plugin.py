@@ -19,6 +19,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from acopfbench.app.schema import register
+from tests.conftest import shared_cache
 from acopfbench.bench.experiment import run
 
 register()
@@ -28,9 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="session")
 def cache_dir(tmp_path_factory):
-    d = tmp_path_factory.getbasetemp() / "acopfbench-datasets"
-    d.mkdir(exist_ok=True)
-    return d
+    return shared_cache(tmp_path_factory)  # the session's, shared by every worker (tests/conftest.py)
 
 
 def _cfg(cache_dir, *extra):
