@@ -68,7 +68,10 @@ def run_one(name: str, time_limit: float, use_start: bool, use_cut: bool) -> dic
 
 def table(records: list[dict]) -> str:
     L = ["# Global optimality at nominal load: SCIP spatial branch-and-bound",
-         "", "Command: `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_global.py " + " ".join(sys.argv[1:]) + "`",
+         "", "Command: `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_global.py [--cases NAME ...]` (the last: `"
+         + " ".join(["bench_global.py", *sys.argv[1:]]) + "`); every record kept in `RESULTS_global.json` is a row, "
+         "each run with the start and the cut given and a 1800 s limit; its date and load "
+         "are in the last column. The 2026-12-19 rows ran three at once beside other jobs (load average 11-15).",
          "", "SCIP gets the best optimum discovery found (escalated search) as its first incumbent and the rigorous "
          "convex bound (SOC, then chordal SDP) as a cut on the cost; *lower bound* is what SCIP proved, *gap* = "
          "(best - lower) / best. Proved when gap <= 1e-6 (SCIP's feasibility tolerance 1e-6).", "",
