@@ -58,3 +58,16 @@ def test_discovery_settings_from_dict():
     assert s.kwargs()["windings"] == (1, 2)
     with pytest.raises(ConfigError, match=r"data\.discovery\.n_gausian: unknown discovery setting; valid: seed"):
         DiscoverySettings.from_dict({"n_gausian": 4})
+
+
+def test_paper_experiment_keeps_the_base_search_and_its_keys():
+    """``experiment=paper`` pins the base search, so its runs find the datasets (keys) its committed
+    reports were made on; a plain run gets the escalated default.  Keys as a run resolves its spec."""
+    from acopfbench.bench.run_data import dataset_spec
+    from tests.test_config import compose_cfg
+    paper = compose_cfg(["experiment=paper", "case=22", "method=lagrangian", "local_frac=0.0"])
+    plain = compose_cfg(["case=22"])
+    assert paper.data.discovery.escalate_below < 0 <= plain.data.discovery.escalate_below
+    net = load_case("22")
+    assert dataset_spec(paper, net).key() == "94363c7c03cb077d"  # the 22-bus default's key before the change
+    assert dataset_spec(plain, net).key() == "04d2e243f52342d2"
