@@ -13,8 +13,6 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from acopfbench import __version__
 from acopfbench.opf import lagrangian
 from acopfbench.certify import relaxation

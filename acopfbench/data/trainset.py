@@ -38,9 +38,6 @@ class TrainingSet:
     info: dict
 
 
-
-
-
 def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> tuple[int, int]:
     """(n_train, n_test) of ``n`` samples with a global label at ``test_frac``; :class:`ConfigError`
     for a test_frac outside (0, 1), :class:`DatasetError` when either set would be empty (with the
