@@ -187,6 +187,67 @@ def test_unreachable_uri_turns_tracking_off_and_warns_once(monkeypatch, capsys):
     assert UNREACHABLE in err
 
 
+class _MigrationRace(Exception):
+    """What alembic raises in the process that loses a race to migrate a new store (its message)."""
+
+
+def _racing_client(fails: int):
+    """An MlflowClient whose first ``fails`` constructions fail as a lost migration race does."""
+    calls = {"n": 0}
+
+    def make(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] <= fails:
+            raise _MigrationRace("Online migration expected to match one row when updating 'f5a4f2784254' "
+                                 "to '0584bdc529eb' in 'alembic_version'; 0 found")
+        return MlflowClient(*args, **kw)
+    return make, calls
+
+
+def test_a_store_another_process_is_migrating_is_opened_again(tmp_path_factory, tmp_path, monkeypatch, capsys):
+    """Two processes creating one new sqlite store at once (the mlflow ui opened beside a first
+    run): alembic fails in one of them part way.  The tracker opens the store again on a new engine
+    once the other has finished, and tracks the run, instead of turning tracking off."""
+    import mlflow.tracking
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
+    make, calls = _racing_client(fails=2)
+    monkeypatch.setattr(mlflow.tracking, "MlflowClient", make)
+    monkeypatch.setattr(tracking, "MIGRATION_WAIT_S", 0.01)
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    tr = Tracker(True, uri, "unit")
+    assert tr.enabled and calls["n"] == 3
+    assert tr.start("r") is not None
+    tr.end("FINISHED")
+    assert "unreachable" not in capsys.readouterr().err
+
+
+def test_a_store_left_half_migrated_says_to_move_it_aside(tmp_path, monkeypatch, capsys):
+    """When opening it again keeps failing, the one warning names the file and what to do."""
+    import mlflow.tracking
+    db = tmp_path / "mlflow.db"
+    make, calls = _racing_client(fails=100)
+    monkeypatch.setattr(mlflow.tracking, "MlflowClient", make)
+    monkeypatch.setattr(tracking, "MIGRATION_WAIT_S", 0.01)
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    tr = Tracker(True, sqlite_uri(db), "unit")
+    assert not tr.enabled and calls["n"] == 6
+    err = capsys.readouterr().err
+    assert f"move {db} aside" in err and "half-migrated" in err
+
+
+def test_another_store_error_is_not_retried(tmp_path, monkeypatch):
+    import mlflow.tracking
+    calls = {"n": 0}
+
+    def make(*args, **kw):
+        calls["n"] += 1
+        raise PermissionError("attempt to write a readonly database")
+    monkeypatch.setattr(mlflow.tracking, "MlflowClient", make)
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    assert not Tracker(True, sqlite_uri(tmp_path / "mlflow.db"), "unit").enabled
+    assert calls["n"] == 1
+
+
 def test_unreachable_uri_does_not_stall_each_tracker(monkeypatch):
     """With MLflow's default HTTP retries (7, exponential back-off from 2 s) one connection attempt
     to a dead server takes about four minutes; once a Tracker has found the store unreachable, the
@@ -381,26 +442,39 @@ def test_single_run_failure_exits_nonzero(tmp_path_factory, tmp_path):
 # ------------------------------------------------------------------------------------------------
 
 def _wait_for_running(uri: str, proc, n: int = 1, timeout: float = 180.0):
-    """Poll the store until ``n`` runs are RUNNING (the process is in its run); their ids."""
+    """Poll the store until ``n`` runs are RUNNING (the process is in its run); their ids.  What each
+    poll saw (or the error it met) is kept, so that a run that ended first says what was observed."""
     t0 = time.perf_counter()
+    seen: list[str] = []
+
+    def history() -> str:
+        return "; ".join(seen[-12:])
+
     while time.perf_counter() - t0 < timeout:
-        assert proc.poll() is None, f"the run ended before it was interrupted: {proc.communicate()}"
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"the run ended (status {proc.returncode}) before {n} runs were RUNNING; "
+                                 f"last polls: {history()}; stderr: {err[-2000:]}")
         try:
             client = MlflowClient(tracking_uri=uri)
             exp = client.get_experiment_by_name("acopfbench")
-            if exp is not None:
-                running = [r for r in client.search_runs([exp.experiment_id]) if r.info.status == "RUNNING"]
-                if len(running) >= n:
-                    return [r.info.run_id for r in running]
-        except Exception:  # the store is being created
-            pass
+            runs = client.search_runs([exp.experiment_id]) if exp is not None else []
+            running = [r for r in runs if r.info.status == "RUNNING"]
+            state = ",".join(f"{r.info.run_name}={r.info.status}" for r in runs) or "no run"
+            if not seen or not seen[-1].endswith(state):
+                seen.append(f"{time.perf_counter() - t0:.1f}s {state}")
+            if len(running) >= n:
+                return [r.info.run_id for r in running]
+        except Exception as exc:  # noqa: BLE001 - recorded, and the poll goes on
+            seen.append(f"{time.perf_counter() - t0:.1f}s {type(exc).__name__}: {str(exc)[:200]}")
         time.sleep(0.5)
     proc.kill()
-    raise AssertionError(f"no RUNNING run in {uri} after {timeout} s")
+    raise AssertionError(f"fewer than {n} RUNNING runs in {uri} after {timeout} s; last polls: {history()}")
 
 
-def _interrupt(tmp_path: Path, args: list[str], sig: int, n_running: int = 1):
-    uri = sqlite_uri(tmp_path / "mlflow.db")
+def _interrupt(tmp_path_factory, tmp_path: Path, args: list[str], sig: int, n_running: int = 1):
+    # a store with its tables made (a copy): neither the run nor this poll migrates a new file
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
     # a fresh dataset cache: the run is still labelling (or training) when the signal comes
     proc = subprocess.Popen([sys.executable, "-m", "acopfbench", *args, "case=22", "data.n_samples=400",
@@ -416,8 +490,8 @@ def _interrupt(tmp_path: Path, args: list[str], sig: int, n_running: int = 1):
 
 @pytest.mark.slow  # a CLI run labelling a fresh 400-sample dataset until it is interrupted
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signal_ends_a_single_run_as_killed(tmp_path, sig):
-    rc, out, err, client, runs, ids = _interrupt(tmp_path, [f"hydra.run.dir={tmp_path / 'run'}"], sig)
+def test_signal_ends_a_single_run_as_killed(tmp_path_factory, tmp_path, sig):
+    rc, out, err, client, runs, ids = _interrupt(tmp_path_factory, tmp_path, [f"hydra.run.dir={tmp_path / 'run'}"], sig)
     assert rc == 128 + sig, err[-3000:]
     assert len(runs) == 1
     run = runs[ids[0]]
@@ -435,9 +509,9 @@ def test_signal_ends_a_single_run_as_killed(tmp_path, sig):
 
 
 @pytest.mark.slow  # as above, through a CLI sweep
-def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path):
+def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path_factory, tmp_path):
     sweep = tmp_path / "sweep"
-    rc, out, err, client, runs, ids = _interrupt(tmp_path, ["-m", "seed=0,1", f"hydra.sweep.dir={sweep}"],
+    rc, out, err, client, runs, ids = _interrupt(tmp_path_factory, tmp_path, ["-m", "seed=0,1", f"hydra.sweep.dir={sweep}"],
                                                  signal.SIGTERM, n_running=2)
     assert rc == 128 + signal.SIGTERM, err[-3000:]
     parent = next(r for r in runs.values() if r.data.tags.get("acopfbench.kind") == "sweep")

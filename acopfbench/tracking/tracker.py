@@ -67,6 +67,48 @@ def _retry(fn, *args, tries: int = 20, **kw):
             delay = min(1.0, delay * 2)
 
 
+# what alembic raises when a second process migrates the same new sqlite store at the same moment
+# (the mlflow ui opened beside a first run, a script polling the store): the migration of one of
+# them fails part way; once the other has finished, opening the store again succeeds
+MIGRATION_WAIT_S = 1.0  # the first wait before opening such a store again (then 2, 3, ... times it)
+_MIGRATION_RACE = ("alembic", "already exists", "duplicate column", "expected to match one row")
+
+
+def _migration_race(exc: Exception) -> bool:
+    text = f"{type(exc).__module__}.{type(exc).__name__}: {exc}".lower()
+    return any(k in text for k in _MIGRATION_RACE)
+
+
+def _forget_engine(uri: str) -> None:
+    """Drop MLflow's cached SQLAlchemy engine for ``uri`` (a class-level map in MLflow 3): after a
+    migration that failed part way, its pooled connection keeps failing in this process, while a
+    new one opens the store that the other process has finished migrating."""
+    try:
+        from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+        engine = getattr(SqlAlchemyStore, "_engine_map", {}).pop(uri, None)
+        if engine is not None:
+            engine.dispose()
+    except Exception:  # noqa: BLE001 - a later MLflow without the map: the retry still runs
+        log.debug("could not drop the cached engine of %s", uri, exc_info=True)
+
+
+def _open_store(uri: str, name: str, tries: int = 6, wait_s: float | None = None):
+    """A client of the store at ``uri`` and ``client.get_experiment_by_name(name)``: the calls that
+    create or migrate the store's tables, retried (on a new engine) while another process is
+    migrating the same store (see :data:`_MIGRATION_RACE`)."""
+    from mlflow.tracking import MlflowClient
+    for k in range(tries):
+        try:
+            client = MlflowClient(tracking_uri=uri)
+            return client, _retry(client.get_experiment_by_name, name)
+        except Exception as exc:
+            if k == tries - 1 or not _migration_race(exc):
+                raise
+            log.debug("store being migrated by another process (%s); retrying", exc)
+            _forget_engine(uri)
+            time.sleep((MIGRATION_WAIT_S if wait_s is None else wait_s) * (k + 1))
+
+
 def flatten(d, prefix: str = "") -> dict:
     out = {}
     for k, v in (d or {}).items():
@@ -136,9 +178,13 @@ class Tracker:
         global _WARNED
         if not _WARNED:
             # stderr as well as the log: the warning must be seen whatever the logging setup
+            hint = ""
+            if _migration_race(exc) and self.uri.startswith("sqlite:///"):
+                hint = (f" Its tables were left half-migrated, most likely by two processes creating the "
+                        f"store at once: move {self.uri[len('sqlite:///'):]} aside and run again.")
             msg = (f"MLflow tracking at {self.uri} is unreachable ({type(exc).__name__}: "
                    f"{(str(exc).splitlines() or [''])[0][:200]}); the run directory still holds every "
-                   f"result. Set tracking.enabled=false to silence this.")
+                   f"result.{hint} Set tracking.enabled=false to silence this.")
             log.warning(msg)
             if not _logs_to_stderr():
                 print(f"[acopfbench] {msg}", file=sys.stderr)
@@ -148,7 +194,7 @@ class Tracker:
 
     def _connect(self, artifact_location):
         try:
-            from mlflow.tracking import MlflowClient
+            import mlflow.tracking  # noqa: F401  (imported first: it configures its loggers afresh)
             # the store's creation and migration messages are not the run's news (set after mlflow's
             # import, which configures its loggers afresh)
             logging.getLogger("alembic").setLevel(logging.WARNING)
@@ -157,8 +203,7 @@ class Tracker:
                 import requests  # one quick probe instead of MLflow's minutes of HTTP retries
                 requests.get(self.uri.rstrip("/") + "/health", timeout=5).raise_for_status()
             with _store_lock(self.uri):
-                self.client = MlflowClient(tracking_uri=self.uri)
-                exp = _retry(self.client.get_experiment_by_name, self.experiment_name)
+                self.client, exp = _open_store(self.uri, self.experiment_name)
                 if exp is None:
                     try:
                         self.experiment_id = _retry(self.client.create_experiment, self.experiment_name,
