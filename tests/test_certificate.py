@@ -228,6 +228,33 @@ def test_dual_cone_moves_are_exact():
                     exact = _into_soc(z)
                 assert np.array_equal(fast, exact), (z0, tail)
                 assert Fraction(fast[0]) ** 2 >= sum(Fraction(v) ** 2 for v in fast[1:])
+    # the integer test and the all-blocks-at-once path give what Fractions alone give, row for row
+    def by_fractions(z):
+        tail = sum((Fraction(v) ** 2 for v in z[1:]), Fraction(0))
+        t = max(float(z[0]), 0.0)
+        if Fraction(t) ** 2 < tail:
+            num, den = tail.numerator, tail.denominator  # sqrt to 64 bits by integers, whatever the magnitude
+            k = max(0, 64 - (num * den).bit_length() // 2)
+            t = float(Fraction(math.isqrt((num * den) << (2 * k)), den << k))
+            while Fraction(t) ** 2 < tail:
+                t = math.nextafter(t, math.inf)
+            while t > 0 and Fraction(math.nextafter(t, 0)) ** 2 >= tail:
+                t = math.nextafter(t, 0)
+        return np.concatenate([[t], z[1:]])
+    for size in (1, 3, 4):
+        rows = []
+        for scale in (1e-200, 1e-3, 1.0, 1e120):
+            for _ in range(60):
+                unit = rng.normal(size=size - 1)
+                t = float(np.sqrt(np.dot(unit, unit))) * scale
+                for z0 in (t, math.nextafter(t, 0), math.nextafter(t, math.inf), -t, t * (1 + 1e-11)):
+                    rows.append(np.concatenate([[z0], unit * scale]))
+        zs = np.array(rows)
+        got = proof._socs_into_cone(zs)
+        for z, g in zip(zs, got):
+            assert np.array_equal(g, by_fractions(z)), z
+            assert proof._soc_holds_exactly(max(float(z[0]), 0.0), z[1:].tolist()) == (
+                Fraction(max(float(z[0]), 0.0)) ** 2 >= sum((Fraction(v) ** 2 for v in z[1:]), Fraction(0)))
     # an indefinite 2 x 2 (svec: z00, sqrt2 z01, z11) gets a factor of a PSD neighbour
     l = _psd_factor(np.array([1.0, np.sqrt(2) * 1.0000001, 1.0]), 2)
     assert np.allclose(l @ l.T, [[1, 1], [1, 1]], atol=1e-6)

@@ -90,6 +90,39 @@ def shard_calls(monkeypatch):
     return calls
 
 
+def test_work_units_split_only_an_incomplete_last_round():
+    class Store:  # shard 6's labels are written already
+        def has_shard(self, k):
+            return k == 6
+    units = dataset._work_units
+    assert units([0, 1, 2, 3], Store(), 2) == [(k, 0, 1) for k in (0, 1, 2, 3)]
+    assert units([0, 1, 2], Store(), 2) == [(0, 0, 1), (1, 0, 1), (2, 0, 2), (2, 1, 2)]
+    assert units([0, 1, 2, 3, 4], Store(), 3) == [(0, 0, 1), (1, 0, 1), (2, 0, 1)] + [
+        (k, p, 3) for k in (3, 4) for p in range(3)]
+    assert units([4, 5, 6], Store(), 2) == [(4, 0, 1), (5, 0, 1), (6, 0, 1)]  # labelled: only its targets
+    assert units([3], Store(), 1) == [(3, 0, 1)]
+    assert dataset._workers("dask", 8) == 1 and dataset._workers("loky", 2) == 2
+
+
+def test_a_shard_labelled_in_parts_is_the_shard_labelled_whole(built, tmp_path):
+    """The parts of a shard (labels and Lagrangian targets) concatenate to the rows of the shard
+    labelled whole, value for value apart from the solver times."""
+    spec, branches = built.spec, built.ds.branches
+    (tmp_path / built.root.name).mkdir()
+    store = DatasetStore(tmp_path / built.root.name)
+    dataset._write_parts(spec, store, 1, [dataset._label_part(spec, branches, 1, p, 2)[3] for p in range(2)])
+    whole = DatasetStore(built.root)
+    vkeys = {v: spec.variant_key(v) for v in spec.lagrangian_variants}
+    for a, b in zip(store.read([1], vkeys), whole.read([1], vkeys)):
+        assert list(a.columns) == list(b.columns) and list(a.dtypes) == list(b.dtypes) and len(a) == len(b) > 0
+        for col in a.columns:
+            if "time" in col:
+                continue
+            got = [np.asarray(v).tobytes() if isinstance(v, np.ndarray) else repr(v) for v in a[col]]
+            want = [np.asarray(v).tobytes() if isinstance(v, np.ndarray) else repr(v) for v in b[col]]
+            assert got == want, col
+
+
 def _no_work(monkeypatch):
     """Make any discovery or labelling an error: what follows must come from the cache."""
     def boom(*a, **k):

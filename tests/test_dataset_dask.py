@@ -25,7 +25,8 @@ def cluster():
 @pytest.fixture(scope="module")
 def both(cluster, tmp_path_factory):
     net = load_case("22")
-    spec = DatasetSpec(net, n_samples=20, shard_size=10, certificate=True, lagrangian_variants=("faithful",))
+    # 3 shards: on 2 loky processes the third is labelled in two parts (dataset._work_units), on dask whole
+    spec = DatasetSpec(net, n_samples=30, shard_size=10, certificate=True, lagrangian_variants=("faithful",))
     ds_dask = build_dataset(spec, cache_dir=tmp_path_factory.mktemp("dask"), backend="dask",
                             scheduler_address=cluster.scheduler_address, progress=False)
     from distributed.client import _get_global_client
@@ -40,9 +41,9 @@ def both(cluster, tmp_path_factory):
 def test_dask_and_loky_builds_agree(both):
     a, b, _ = both
     assert a.meta["key"] == b.meta["key"]
-    assert a.samples["sample"].tolist() == b.samples["sample"].tolist() == list(range(20))
+    assert a.samples["sample"].tolist() == b.samples["sample"].tolist() == list(range(30))
     sa, sb = a.solutions, b.solutions
-    assert len(sa) == len(sb) == 40
+    assert len(sa) == len(sb) == 60
     for col in ("sample", "branch", "status", "label", "attempt"):
         assert sa[col].tolist() == sb[col].tolist(), col
     assert (sa.status == "ok").all()

@@ -65,20 +65,35 @@ def _ceil_float(q: Fraction) -> float:
 def dual_in_cone(blocks, offsets, z) -> list[tuple[str, object]]:
     """Clarabel's dual ``z`` (stacked rows, $/h units) moved into the dual cone exactly, per
     block: ``("vec", float array)`` for zero/nonneg/soc blocks, ``("psd", (L, n))`` for a PSD
-    block whose multiplier is ``L L'`` (exactly PSD).  The box rows are dropped."""
-    out = []
-    for blk, (off, size) in zip(blocks, offsets):
+    block whose multiplier is ``L L'`` (exactly PSD).  The box rows are dropped.
+
+    The second-order cone blocks are taken together, by size (:func:`_socs_into_cone`): the
+    floating-point test runs on all of them at once and only the blocks it does not settle are
+    decided one by one, so each block gets exactly what :func:`_into_soc` gives it."""
+    out: list = [None] * len(blocks)
+    by_size: dict[int, list[int]] = {}
+    for i, (blk, (off, size)) in enumerate(zip(blocks, offsets)):
+        if blk.kind == "soc":
+            by_size.setdefault(size, []).append(i)
+            continue
         zb = np.array(z[off:off + size], dtype=float)
         if not np.all(np.isfinite(zb)):
             raise ValueError(f"non-finite dual in block {blk.name}")
         if blk.kind == "zero":
-            out.append(("vec", zb))
+            out[i] = ("vec", zb)
         elif blk.kind == "nonneg":
-            out.append(("vec", np.maximum(zb, 0.0)))
-        elif blk.kind == "soc":
-            out.append(("vec", _into_soc(zb)))
+            out[i] = ("vec", np.maximum(zb, 0.0))
         else:
-            out.append(("psd", (_psd_factor(zb, blk.dim), blk.dim)))
+            out[i] = ("psd", (_psd_factor(zb, blk.dim), blk.dim))
+    z = np.asarray(z, dtype=float)
+    for size, members in by_size.items():
+        starts = np.array([offsets[i][0] for i in members], dtype=np.int64)
+        zs = z[starts[:, None] + np.arange(size)]
+        bad = ~np.all(np.isfinite(zs), axis=1)
+        if bad.any():
+            raise ValueError(f"non-finite dual in block {blocks[members[int(np.argmax(bad))]].name}")
+        for i, row in zip(members, _socs_into_cone(zs)):
+            out[i] = ("vec", row)
     return out
 
 
@@ -101,21 +116,54 @@ def _soc_holds_in_floats(t: float, tail: np.ndarray) -> bool:
     return t * t >= float(np.dot(tail, tail)) * (1.0 + _SOC_FAST_MARGIN)
 
 
+def _socs_hold_in_floats(t: np.ndarray, tails: np.ndarray) -> np.ndarray:
+    """:func:`_soc_holds_in_floats` for the rows of ``tails`` at once (``t`` one entry per row):
+    the same sufficient test (the bound on the rounding of a sum of squares does not depend on the
+    order of the summation)."""
+    if tails.shape[1] == 0:
+        return np.ones(len(t), dtype=bool)
+    amax = np.max(np.abs(tails), axis=1)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        ok = (t * t) >= np.einsum("ij,ij->i", tails, tails) * (1.0 + _SOC_FAST_MARGIN)
+    in_range = (amax >= 1e-150) & (t < 1e150) & (amax < 1e150) & (tails.shape[1] <= 1000)
+    return (amax == 0) | (in_range & ok)
+
+
+def _soc_holds_exactly(t: float, tail) -> bool:
+    """``t^2 >= sum(tail^2)`` decided exactly (``t >= 0`` and every entry a finite double): each
+    double is ``n / 2^k``; over the common denominator ``2^(2K)`` both sides are integers."""
+    parts = [x.as_integer_ratio() for x in (t, *tail)]
+    ks = [d.bit_length() - 1 for _, d in parts]
+    big = max(ks)
+    sq = [(n * n) << (2 * (big - k)) for (n, _), k in zip(parts, ks)]
+    return sq[0] >= sum(sq[1:])
+
+
+def _socs_into_cone(zs: np.ndarray) -> np.ndarray:
+    """:func:`_into_soc` for each row of ``zs`` (a copy is returned)."""
+    zs = zs.copy()
+    t = np.maximum(zs[:, 0], 0.0)
+    fast = _socs_hold_in_floats(t, zs[:, 1:])
+    zs[fast, 0] = t[fast]
+    for r in np.flatnonzero(~fast).tolist():
+        zs[r] = _into_soc(zs[r])
+    return zs
+
+
 def _into_soc(z: np.ndarray) -> np.ndarray:
     """``z`` with its first entry raised until ``z_0 >= ||z_1:||`` holds exactly (decided in floating
     point where :func:`_soc_holds_in_floats` proves it, else in exact arithmetic)."""
     z = z.copy()
-    if _soc_holds_in_floats(max(float(z[0]), 0.0), z[1:]):
-        z[0] = max(float(z[0]), 0.0)
+    t = max(float(z[0]), 0.0)
+    if _soc_holds_in_floats(t, z[1:]) or _soc_holds_exactly(t, z[1:].tolist()):
+        z[0] = t
         return z
     tail = Fraction(0)
     for v in z[1:].tolist():
         tail += Fraction(v) ** 2
-    t = max(float(z[0]), 0.0)
-    if t < 0 or Fraction(t) ** 2 < tail:
-        t = _ceil_float(_sqrt_above(tail))
-        while Fraction(t) ** 2 < tail:
-            t = math.nextafter(t, math.inf)
+    t = _ceil_float(_sqrt_above(tail))
+    while Fraction(t) ** 2 < tail:
+        t = math.nextafter(t, math.inf)
     z[0] = t
     return z
 

@@ -24,6 +24,7 @@ from acopfbench.discovery.strategies import STRATEGY_VERSIONS, Task, run_task
 from acopfbench.core.errors import CacheIntegrityError
 from acopfbench.opf.nlp import IpoptOutcome
 
+CHUNKS_PER_WORKER = 16
 _ACOPF: dict[str, ACOPF] = {}  # per-process models (workers), by network fingerprint and options
 
 
@@ -128,7 +129,10 @@ def run_tasks(nlp: ACOPF, tasks: list[Task], pd, qd, n_jobs: int = 1, cache: str
     else:
         from joblib import Parallel, cpu_count, delayed
         workers = cpu_count() if n_jobs < 0 else n_jobs
-        n_chunks = min(len(todo), 4 * workers)
+        # small chunks (a few starts each): a failing start takes seconds, so a round ends within
+        # about one chunk's time of its last start on every worker instead of one worker finishing
+        # a long chunk alone (the chunking does not change any start or its result)
+        n_chunks = min(len(todo), CHUNKS_PER_WORKER * workers)
         chunks = [todo[k::n_chunks] for k in range(n_chunks)]
         par = Parallel(n_jobs=workers, backend="loky", return_as="generator")
         for chunk, recs in zip(chunks, par(delayed(_worker)(nlp.net, nlp.default_options, [t for _, t, _ in c], pd, qd)
