@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import acopfbench.data.dataset as dataset
+import acopfbench.data.sharding as sharding
 import acopfbench.data.spec as dataspec
 import acopfbench.data.labelling as labelling
 import acopfbench.certify.relaxation as relaxation
@@ -80,13 +81,13 @@ def cache_copy(built, tmp_path):
 def shard_calls(monkeypatch):
     """Records which shards a build labels (n_jobs=1 runs them in this process)."""
     calls = []
-    orig = dataset._process_shard
+    orig = sharding.process_shard
 
     def rec(spec, branches, shard, store_dir):
         calls.append(shard)
         return orig(spec, branches, shard, store_dir)
 
-    monkeypatch.setattr(dataset, "_process_shard", rec)
+    monkeypatch.setattr(sharding, "process_shard", rec)
     return calls
 
 
@@ -94,14 +95,14 @@ def test_work_units_split_only_an_incomplete_last_round():
     class Store:  # shard 6's labels are written already
         def has_shard(self, k):
             return k == 6
-    units = dataset._work_units
+    units = sharding.work_units
     assert units([0, 1, 2, 3], Store(), 2) == [(k, 0, 1) for k in (0, 1, 2, 3)]
     assert units([0, 1, 2], Store(), 2) == [(0, 0, 1), (1, 0, 1), (2, 0, 2), (2, 1, 2)]
     assert units([0, 1, 2, 3, 4], Store(), 3) == [(0, 0, 1), (1, 0, 1), (2, 0, 1)] + [
         (k, p, 3) for k in (3, 4) for p in range(3)]
     assert units([4, 5, 6], Store(), 2) == [(4, 0, 1), (5, 0, 1), (6, 0, 1)]  # labelled: only its targets
     assert units([3], Store(), 1) == [(3, 0, 1)]
-    assert dataset._workers("dask", 8) == 1 and dataset._workers("loky", 2) == 2
+    assert sharding.workers("dask", 8) == 1 and sharding.workers("loky", 2) == 2
 
 
 def test_a_shard_labelled_in_parts_is_the_shard_labelled_whole(built, tmp_path):
@@ -110,7 +111,8 @@ def test_a_shard_labelled_in_parts_is_the_shard_labelled_whole(built, tmp_path):
     spec, branches = built.spec, built.ds.branches
     (tmp_path / built.root.name).mkdir()
     store = DatasetStore(tmp_path / built.root.name)
-    dataset._write_parts(spec, store, 1, [dataset._label_part(spec, branches, 1, p, 2)[3] for p in range(2)])
+    from acopfbench.data.sharding import label_part, write_parts
+    write_parts(spec, store, 1, [label_part(spec, branches, 1, p, 2)[3] for p in range(2)])
     whole = DatasetStore(built.root)
     vkeys = {v: spec.variant_key(v) for v in spec.lagrangian_variants}
     for a, b in zip(store.read([1], vkeys), whole.read([1], vkeys)):
@@ -127,7 +129,7 @@ def _no_work(monkeypatch):
     """Make any discovery or labelling an error: what follows must come from the cache."""
     def boom(*a, **k):
         raise AssertionError("the cache should have been read, not rebuilt")
-    monkeypatch.setattr(dataset, "_process_shard", boom)
+    monkeypatch.setattr(sharding, "process_shard", boom)
     monkeypatch.setattr(dataset, "nominal_branches", boom)
     monkeypatch.setattr(dataset, "discover", boom)
 
@@ -1011,7 +1013,7 @@ def test_training_set_without_any_global_is_a_dataset_error(built, no_global):
 def test_need_local_with_single_optimum(tmp_path, monkeypatch):
     """case39 has one optimum: asked for local labels, the build stops after discovery, before any
     labelling, saying so with the number of starts tried."""
-    monkeypatch.setattr(dataset, "_process_shard", lambda *a, **k: pytest.fail("labelled"))
+    monkeypatch.setattr(sharding, "process_shard", lambda *a, **k: pytest.fail("labelled"))
     spec = DatasetSpec(load_case("39"), n_samples=10, shard_size=10, certificate=False, lagrangian_variants=(),
                        discovery={"seed": 0, "n_gaussian": 2, "n_uniform": 2, "windings": [], "n_pairs": 0})
     with pytest.raises(DatasetError, match=r"single optimum at nominal load .*discovery tried 5 starts.*"

@@ -25,7 +25,7 @@ def cluster():
 @pytest.fixture(scope="module")
 def both(cluster, tmp_path_factory):
     net = load_case("22")
-    # 3 shards: on 2 loky processes the third is labelled in two parts (dataset._work_units), on dask whole
+    # 3 shards: on 2 loky processes the third is labelled in two parts (acopfbench.data.sharding), on dask whole
     spec = DatasetSpec(net, n_samples=30, shard_size=10, certificate=True, lagrangian_variants=("faithful",))
     ds_dask = build_dataset(spec, cache_dir=tmp_path_factory.mktemp("dask"), backend="dask",
                             scheduler_address=cluster.scheduler_address, progress=False)

@@ -47,7 +47,7 @@ Pipeline for one network:
    one thread each, :mod:`acopfbench.core.threads`), or on a Dask cluster through joblib's dask backend
    (``backend="dask"``, ``scheduler_address``).  The shards of an incomplete last round (19
    shards on 2 processes: the 19th) are labelled in parts, one per process, and written by the
-   parent once all their parts are in (:func:`_work_units`): the rows are those of a whole shard.
+   parent once all their parts are in (:mod:`acopfbench.data.sharding`): the rows are a whole shard's.
 """
 
 from __future__ import annotations
@@ -68,8 +68,8 @@ from acopfbench.data.spec import DatasetSpec
 from acopfbench.discovery.search import DiscoverySettings, discover
 from acopfbench.core.errors import CacheIntegrityError, DatasetError
 from acopfbench.data.labelling import Branch, label_samples, lagrangian_targets, landed_on, sample_loads, spec_acopf
+from acopfbench.data.sharding import label_shards
 from acopfbench.data.store import DatasetStore
-from acopfbench.core.threads import one_thread_per_process
 from acopfbench.core.tolerances import CERTIFIED_GAP
 
 __all__ = ["Branch", "CERTIFIED_GAP", "DatasetSpec", "DatasetStore", "LabelledDataset",
@@ -348,113 +348,5 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
     branches = _branches(spec, store, state.branches_ok, progress, need_local)
     log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(state.todo), n_shards, root)
     if state.todo:
-        _label_shards(spec, branches, state.todo, root, n_jobs, backend, scheduler_address, progress)
+        label_shards(spec, branches, state.todo, root, n_jobs, backend, scheduler_address, progress)
     return _read_dataset(spec, store, n_shards, vkeys, repair, branches)
-
-
-def _label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address, progress) -> None:
-    from joblib import Parallel, delayed, parallel_config
-
-    one_thread_per_process(force=True)
-    from acopfbench.core.progress import Progress
-
-    bar = Progress(len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load", logger=log,
-                   bar=progress)
-    cfg = {"backend": backend, "n_jobs": n_jobs}
-    client = None
-    if backend == "dask":
-        from dask.distributed import Client
-        client = Client(scheduler_address) if scheduler_address else Client(processes=True)
-        cfg = {"backend": "dask", "n_jobs": n_jobs}
-    store = DatasetStore(Path(root))
-    units = _work_units(todo, store, _workers(backend, n_jobs))
-    pieces: dict[int, dict[int, tuple]] = {}
-    try:
-        with parallel_config(**cfg):
-            jobs = (delayed(_process_shard)(spec, branches, k, str(root)) if parts == 1
-                    else delayed(_label_part)(spec, branches, k, part, parts) for k, part, parts in units)
-            for out in Parallel(return_as="generator_unordered")(jobs):
-                if len(out) == 3:  # a whole shard, written by its worker
-                    bar.update(out[1])
-                    continue
-                k, part, parts, frames = out
-                bar.update(len(frames[0]))
-                pieces.setdefault(k, {})[part] = frames
-                if len(pieces[k]) == parts:
-                    done = pieces.pop(k)
-                    _write_parts(spec, store, k, [done[i] for i in range(parts)])
-    finally:
-        bar.close()
-        if client is not None:
-            client.close()
-
-
-def _workers(backend: str, n_jobs: int) -> int:
-    """How many processes label at once: ``n_jobs`` of the local process pool (-1: every core); 1
-    where the pool is not local (dask: its workers are not known here)."""
-    if backend == "dask":
-        return 1
-    if n_jobs < 0:
-        from joblib import cpu_count
-        return max(1, cpu_count() + 1 + n_jobs)
-    return max(1, n_jobs)
-
-
-def _work_units(todo: list[int], store: DatasetStore, workers: int) -> list[tuple[int, int, int]]:
-    """``(shard, part, parts)`` per unit of work.  Shards are labelled whole, except the last ones of
-    an incomplete round (19 shards on 2 processes: the 19th), each split into ``workers`` parts, so
-    that no process waits out the last shard alone.  A shard whose labels are already written is
-    never split (only its missing Lagrangian targets are computed)."""
-    q = len(todo) % workers if workers > 1 else 0
-    split = {k for k in todo[len(todo) - q:] if not store.has_shard(k)} if q else set()
-    units = [(k, 0, 1) for k in todo if k not in split]
-    units += [(k, part, workers) for k in todo if k in split for part in range(workers)]
-    return units
-
-
-def _part_indices(spec: DatasetSpec, shard: int, part: int, parts: int) -> np.ndarray:
-    lo = shard * spec.shard_size
-    edges = np.linspace(0, spec.shard_size, parts + 1).round().astype(int)
-    return np.arange(lo + edges[part], lo + edges[part + 1])
-
-
-def _label_part(spec: DatasetSpec, branches: list[Branch], shard: int, part: int, parts: int):
-    """Worker entry: label part ``part`` of ``parts`` of a shard and compute its Lagrangian
-    targets; returns ``(shard, part, parts, (samples, solutions, {variant: targets}))`` for the
-    parent to write the shard once all its parts are in (each load's labels do not depend on the
-    other loads of its shard: the parts give the rows the whole shard would)."""
-    samples, sols = label_samples(spec, branches, _part_indices(spec, shard, part, parts))
-    targets = {v: lagrangian_targets(spec, sols, samples, v, branches) for v in spec.lagrangian_variants}
-    return shard, part, parts, (samples, sols, targets)
-
-
-def _write_parts(spec: DatasetSpec, store: DatasetStore, shard: int, parts: list[tuple]) -> None:
-    """Write a shard labelled in parts: its label files, then each variant's targets."""
-    def cat(frames):
-        return pd.concat(frames, ignore_index=True)
-    samples, sols = cat([p[0] for p in parts]), cat([p[1] for p in parts])
-    store.write_shard(shard, samples, sols)
-    for v in spec.lagrangian_variants:
-        store.write_frame(cat([p[2][v] for p in parts]), store.variant_path(shard, v, spec.variant_key(v)),
-                          {"variant": spec.variant_content(v)})
-
-
-def _process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_dir: str):
-    """Worker entry: label one shard (unless its label files verify) and add its Lagrangian-target
-    files that do not verify, each written atomically and recorded in the manifest; returns
-    (shard, n_samples, seconds)."""
-    t0 = time.perf_counter()
-    store = DatasetStore(Path(store_dir))
-    lo = shard * spec.shard_size
-    idx = np.arange(lo, lo + spec.shard_size)
-    if store.has_shard(shard):
-        samples, sols = store.read([shard])
-    else:
-        samples, sols = label_samples(spec, branches, idx)
-        store.write_shard(shard, samples, sols)
-    for v in spec.lagrangian_variants:
-        vkey = spec.variant_key(v)
-        if not store.has_variant(shard, v, vkey):
-            store.write_frame(lagrangian_targets(spec, sols, samples, v, branches), store.variant_path(shard, v, vkey),
-                              {"variant": spec.variant_content(v)})
-    return shard, len(idx), time.perf_counter() - t0
