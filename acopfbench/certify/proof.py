@@ -146,16 +146,26 @@ def _socs_into_cone(zs: np.ndarray) -> np.ndarray:
     fast = _socs_hold_in_floats(t, zs[:, 1:])
     zs[fast, 0] = t[fast]
     for r in np.flatnonzero(~fast).tolist():
-        zs[r] = _into_soc(zs[r])
+        zs[r] = _into_soc_exactly(zs[r])
     return zs
 
 
 def _into_soc(z: np.ndarray) -> np.ndarray:
     """``z`` with its first entry raised until ``z_0 >= ||z_1:||`` holds exactly (decided in floating
     point where :func:`_soc_holds_in_floats` proves it, else in exact arithmetic)."""
+    t = max(float(z[0]), 0.0)
+    if _soc_holds_in_floats(t, z[1:]):
+        z = z.copy()
+        z[0] = t
+        return z
+    return _into_soc_exactly(z)
+
+
+def _into_soc_exactly(z: np.ndarray) -> np.ndarray:
+    """:func:`_into_soc` decided in exact arithmetic only (a copy is returned)."""
     z = z.copy()
     t = max(float(z[0]), 0.0)
-    if _soc_holds_in_floats(t, z[1:]) or _soc_holds_exactly(t, z[1:].tolist()):
+    if _soc_holds_exactly(t, z[1:].tolist()):
         z[0] = t
         return z
     tail = Fraction(0)

@@ -3,8 +3,8 @@ joblib's process pool (one IPOPT per process, one thread each) or a Dask cluster
 
 Shards are labelled whole, one per process, each written by its worker.  When the shards left do
 not fill the last round (19 shards on 2 processes: the 19th), those of that round are split into
-one part per process; each part labels its loads and computes their Lagrangian targets, and the parent writes the shard
-once all its parts are in.  A load's labels do not depend on the other loads of its shard, so the
+one part per process; each part labels its loads and computes their Lagrangian targets, and the
+parent writes the shard once all its parts are in.  A load's labels do not depend on the other loads of its shard, so the
 rows are those of the shard labelled whole (apart from the solver times).
 """
 
@@ -48,7 +48,8 @@ def work_units(todo: list[int], store: DatasetStore, n_workers: int) -> list[tup
     return units
 
 
-def part_indices(spec: DatasetSpec, shard: int, part: int, parts: int) -> np.ndarray:
+def part_indices(spec: DatasetSpec, shard: int, part: int = 0, parts: int = 1) -> np.ndarray:
+    """The sample indices of part ``part`` of ``parts`` of a shard (the whole shard by default)."""
     lo = shard * spec.shard_size
     edges = np.linspace(0, spec.shard_size, parts + 1).round().astype(int)
     return np.arange(lo + edges[part], lo + edges[part + 1])
@@ -120,8 +121,7 @@ def process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_d
     (shard, n_samples, seconds)."""
     t0 = time.perf_counter()
     store = DatasetStore(Path(store_dir))
-    lo = shard * spec.shard_size
-    idx = np.arange(lo, lo + spec.shard_size)
+    idx = part_indices(spec, shard)
     if store.has_shard(shard):
         samples, sols = store.read([shard])
     else:

@@ -92,7 +92,7 @@ def _forget_engine(uri: str) -> None:
         log.debug("could not drop the cached engine of %s", uri, exc_info=True)
 
 
-def _open_store(uri: str, name: str, tries: int = 6, wait_s: float | None = None):
+def _open_store(uri: str, name: str, tries: int = 6):
     """A client of the store at ``uri`` and ``client.get_experiment_by_name(name)``: the calls that
     create or migrate the store's tables, retried (on a new engine) while another process is
     migrating the same store (see :data:`_MIGRATION_RACE`)."""
@@ -106,7 +106,7 @@ def _open_store(uri: str, name: str, tries: int = 6, wait_s: float | None = None
                 raise
             log.debug("store being migrated by another process (%s); retrying", exc)
             _forget_engine(uri)
-            time.sleep((MIGRATION_WAIT_S if wait_s is None else wait_s) * (k + 1))
+            time.sleep(MIGRATION_WAIT_S * (k + 1))
 
 
 def flatten(d, prefix: str = "") -> dict:
