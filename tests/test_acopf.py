@@ -113,6 +113,7 @@ def test_optimum_matches_pypower(path):
     assert np.max(np.abs(lam - lam_ref)) <= 1e-3 * np.max(np.abs(lam_ref))
 
 
+@pytest.mark.slow  # 4-5 s on a 197-bus network: make test-slow, so that make test stays under 3 min
 def test_case197_bound_relaxation():
     """Why ACOPF_IPOPT_OPTIONS sets bound_relax_factor = 0: with IPOPT's default 1e-8, pglib
     case197_snem's optimum is 3e-5 below PYPOWER's, because 4 generators costing ~1000-1200 $/h per

@@ -102,6 +102,7 @@ def test_labels_map_resolves_unbounded_generators(case30loopmod):
     assert conv.all()
 
 
+@pytest.mark.slow  # 4 s: make test-slow, so that make test stays under 3 min
 def test_paper_map_fails_there(case30loopmod):
     """The contrast: the same data through the paper's map onto [0, 300000 MW]."""
     net, train, test = case30loopmod

@@ -49,6 +49,7 @@ def test_settings_dict_holds_every_setting_and_validates():
         DiscoverySettings.from_dict({"n_box": -1})
 
 
+@pytest.mark.slow  # 3-7 s: make test-slow, so that make test stays under 3 min
 def test_22_does_not_escalate():
     res = discover(load_case("22"), n_jobs=1)
     assert res.rounds == 0 and set(res.strategies) == {"flat", "gaussian", "uniform", "winding"}

@@ -68,9 +68,14 @@ PROBE_WORDS = {
 }
 
 
-# the island refused inside an acopfbench run (after MLflow starts it: 10 s) is in make test-slow
+# make test keeps one probe of each kind (the typos through acopfbench, the island through
+# acopfbench-build-data); the others (the island inside an acopfbench run, after MLflow starts it:
+# 10 s; the settings probes, 5 s each; the typos through build-data) are in make test-slow
+FAST_PROBES = {("added-typo", "acopfbench"), ("override-typo", "acopfbench"), ("island", "acopfbench-build-data")}
+
+
 @pytest.mark.parametrize("probe, words, name", [
-    pytest.param(probe, words, name, marks=[pytest.mark.slow] if (probe, name) == ("island", "acopfbench") else [])
+    pytest.param(probe, words, name, marks=[] if (probe, name) in FAST_PROBES else [pytest.mark.slow])
     for probe, words in PROBE_WORDS.items() for name in ("acopfbench", "acopfbench-build-data")])
 def test_hydra_apps_exit_2_with_one_line(tmp_path, tmp_path_factory, name, probe, words):
     island = variant(tmp_path, CASE22, "mpc.branch([11 22],11) = 0;", name="island.m")

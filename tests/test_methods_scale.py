@@ -65,6 +65,7 @@ def test_regression_pd_start_helps(pd_run):
     assert m["train_n_outputs"] == 2 * 66 + ACOPF(load_case("22")).ng_constraints
 
 
+@pytest.mark.slow  # 4 s: make test-slow, so that make test stays under 3 min
 def test_regression_pd_primal_only_and_mlp(cache_dir, tmp_path_factory):
     m = run(make_cfg(cache_dir, "method=regression_pd", "method.dual=false"),
             tmp_path_factory.mktemp("rpd_primal"), progress=False)

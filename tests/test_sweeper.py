@@ -102,6 +102,7 @@ def test_paper_jobs_match_the_grid_points_in_process(tmp_path):
             assert (applied.case, applied.local_frac) == (saved.case, saved.local_frac)
 
 
+@pytest.mark.slow  # 4 s: make test-slow, so that make test stays under 3 min
 def test_grid_keys_select_points_and_other_sweeps_cross_them(tmp_path):
     jobs = compose_sweep(tmp_path, ["experiment=paper", "case=22", "method=lagrangian", "local_frac=0.0,1.0",
                                     "seed=0,1", "data.n_samples=100"])

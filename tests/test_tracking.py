@@ -528,6 +528,7 @@ def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path_factory, tmp_pat
 # a user-input error ends a single run with status 2 and one line
 # ------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # a CLI run of 7-12 s: make test-slow, so that make test stays under 3 min
 def test_input_error_in_a_single_run_exits_2_with_one_line(tmp_path_factory, tmp_path):
     uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
     out = cli(["-m", "acopfbench", "case=nope.m", f"hydra.run.dir={tmp_path / 'run'}",
