@@ -26,3 +26,23 @@ def one_thread_per_process(force: bool = False) -> None:
 def one_thread_env() -> dict:
     """``os.environ`` for a child process with one OpenMP thread."""
     return {**os.environ, THREAD_VARS[0]: "1"}
+
+
+#: How far a worker process's resident memory may grow past its size after its first task before
+#: joblib's loky pool restarts it as leaking (loky's own default is 300 MB).  The workers keep one
+#: model set per network on purpose (the ACOPF, the discovery's solvers, the certificate, the
+#: partial Lagrangian: about 420 MB on case118mod against some 150 MB after the first task), so such
+#: a restart only rebuilds them, with loky's "A worker stopped ... memory leak" warning.
+WORKER_MEMORY_GROWTH = 4 * 2**30
+
+
+def keep_worker_models() -> None:
+    """In a loky worker: let it keep its cached models (:data:`WORKER_MEMORY_GROWTH`).  Called at
+    the start of each task function; loky reads the limit at every check, after each task."""
+    try:
+        from joblib.externals.loky import process_executor
+    except ImportError:  # no joblib, or a layout without loky: nothing to change
+        return
+    limit = getattr(process_executor, "_MAX_MEMORY_LEAK_SIZE", None)
+    if isinstance(limit, (int, float)) and limit < WORKER_MEMORY_GROWTH:
+        process_executor._MAX_MEMORY_LEAK_SIZE = WORKER_MEMORY_GROWTH

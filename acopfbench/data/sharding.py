@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acopfbench.core.threads import one_thread_per_process
+from acopfbench.core.threads import keep_worker_models, one_thread_per_process
 from acopfbench.data.labelling import Branch, label_samples, lagrangian_targets
 from acopfbench.data.spec import DatasetSpec
 from acopfbench.data.store import DatasetStore
@@ -60,6 +60,7 @@ def label_part(spec: DatasetSpec, branches: list[Branch], shard: int, part: int,
     targets; returns ``(shard, part, parts, (samples, solutions, {variant: targets}))`` for the
     parent to write the shard once all its parts are in (each load's labels do not depend on the
     other loads of its shard: the parts give the rows the whole shard would)."""
+    keep_worker_models()
     samples, sols = label_samples(spec, branches, part_indices(spec, shard, part, parts))
     targets = {v: lagrangian_targets(spec, sols, samples, v, branches) for v in spec.lagrangian_variants}
     return shard, part, parts, (samples, sols, targets)
@@ -119,6 +120,7 @@ def process_shard(spec: DatasetSpec, branches: list[Branch], shard: int, store_d
     """Worker entry: label one shard (unless its label files verify) and add its Lagrangian-target
     files that do not verify, each written atomically and recorded in the manifest; returns
     (shard, n_samples, seconds)."""
+    keep_worker_models()
     t0 = time.perf_counter()
     store = DatasetStore(Path(store_dir))
     idx = part_indices(spec, shard)

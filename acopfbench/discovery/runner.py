@@ -22,6 +22,7 @@ import numpy as np
 from acopfbench.opf.acopf import ACOPF, SolveResult, Start
 from acopfbench.discovery.strategies import STRATEGY_VERSIONS, Task, run_task
 from acopfbench.core.errors import CacheIntegrityError
+from acopfbench.core.threads import keep_worker_models
 from acopfbench.opf.nlp import IpoptOutcome
 
 CHUNKS_PER_WORKER = 16
@@ -90,6 +91,7 @@ def _read(path: Path) -> Record:
 
 
 def _worker(net, options: dict, tasks: list[Task], pd, qd) -> list[Record]:
+    keep_worker_models()
     key = net.fingerprint() + _options_json(options)
     nlp = _ACOPF.get(key)
     if nlp is None:
