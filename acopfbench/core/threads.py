@@ -4,7 +4,8 @@ suite runs one IPOPT per process (parallel work is processes, never threads).
 :data:`THREAD_VARS` names the variables that set a process's BLAS/OpenMP threads; the first of
 them is set here, once, for the whole package (``acopfbench/__init__.py`` calls
 :func:`one_thread_per_process` at import, before casadi or numpy start a thread pool), and for
-child processes by :func:`one_thread_env`.
+child processes by :func:`one_thread_env`.  Worker processes of a pool also keep their cached
+models (:func:`keep_worker_models`).
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ def one_thread_env() -> dict:
 #: How far a worker process's resident memory may grow past its size after its first task before
 #: joblib's loky pool restarts it as leaking (loky's own default is 300 MB).  The workers keep one
 #: model set per network on purpose (the ACOPF, the discovery's solvers, the certificate, the
-#: partial Lagrangian: about 420 MB on case118mod against some 150 MB after the first task), so such
-#: a restart only rebuilds them, with loky's "A worker stopped ... memory leak" warning.
+#: partial Lagrangian: peaks of 416-422 MB sampled in 118-bus builds), so such a restart only
+#: rebuilds them, with loky's "A worker stopped ... memory leak" warning.
 WORKER_MEMORY_GROWTH = 4 * 2**30
 
 
