@@ -1043,3 +1043,17 @@ def test_discovery_starts_are_shared_by_the_datasets_of_a_network(tmp_path):
     ia, ib = (json.loads((Path(d.path) / "branches.json").read_text()) for d in (a, b))
     assert [o["objective"] for o in ia["optima"]] == [o["objective"] for o in ib["optima"]]
     assert ib["cached"] == ib["starts"] > 0
+
+
+@pytest.mark.parametrize("where", ["file_in_path", "name_too_long"])
+def test_a_cache_folder_that_cannot_be_created_names_why_and_another_folder(tmp_path, where):
+    """The error names the part of the path that stops the folder (a file in it, a name too long)
+    and points to another cache folder, not to a repair command that would fail the same way."""
+    (tmp_path / "afile").write_text("x")
+    cache = tmp_path / "afile" / "sub" if where == "file_in_path" else tmp_path / ("x" * 300)
+    with pytest.raises(CacheIntegrityError) as exc:
+        build_dataset(DatasetSpec(load_case("22"), n_samples=4), cache_dir=cache)
+    msg = str(exc.value)
+    assert ("afile is a file, not a folder" if where == "file_in_path" else "too long for the file system") in msg
+    assert "data.cache_dir=<folder>" in msg and f"data.cache_dir={cache}" not in msg
+    assert (tmp_path / "afile").read_text() == "x"

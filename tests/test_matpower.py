@@ -230,6 +230,13 @@ def test_invalid_utf8_names_byte_offset(tmp_path):
     _assert_at(exc, p, 8)
 
 
+def test_utf8_byte_order_mark_is_read(tmp_path):
+    """A UTF-8 byte-order mark (as Windows editors write it) is not content: the file reads as without it."""
+    p = tmp_path / "bom.m"
+    p.write_bytes(b"\xef\xbb\xbf" + TINY.encode())
+    assert read_case(p).bus.shape == (2, 13)
+
+
 def test_utf8_comment_is_read(tmp_path):
     p = tmp_path / "utf8.m"
     p.write_bytes(TINY.replace("function mpc = tiny\n", "function mpc = tiny\n% caf\u00e9 \u2013 ok\n").encode("utf-8"))

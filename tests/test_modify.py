@@ -55,6 +55,10 @@ def test_selectors_restrict_to_elements(net22):
     ([{"gens": [1]}], r"names elements but no change"),
     ([{"linear_cost": "yes"}], r"modify\[0\]\.linear_cost='yes': expected true"),
     ("[{vm: [0.9", r"not a YAML/JSON list"),
+    ([{"rate": 0}], r"modify\[0\]\.rate=0: expected a scale factor > 0 .*drop_line_limits: true"),
+    ([{"load": "abc"}], r"modify\[0\]\.load='abc': expected a scale factor >= 0"),
+    ("load", r"modify='load': expected a list of modifications"),
+    ("3", r"modify='3': expected a list of modifications"),
 ])
 def test_bad_modifications_name_the_key(net22, mods, message):
     with pytest.raises(ConfigError, match=message):
@@ -63,6 +67,31 @@ def test_bad_modifications_name_the_key(net22, mods, message):
 
 def test_text_form_equals_the_list_form(net22):
     assert normalise("[{vm: [0.9, 1.1]}]") == normalise([{"vm": [0.9, 1.1]}]) == [{"vm": [0.9, 1.1]}]
+
+
+def test_text_reads_exponent_numbers_as_numbers():
+    """YAML 1.1 reads ``1e-3`` as text; --modify reads it as the number a run's override gives."""
+    assert normalise("[{load: 1e-3}, {rate: 2E1}, {vm_scale: [.9, 1.]}]") == [
+        {"load": 0.001}, {"rate": 20.0}, {"vm_scale": [0.9, 1.0]}]
+    assert normalise("[{load: abc}]") == [{"load": "abc"}]  # text stays text (refused when applied)
+
+
+def test_rate_scale_never_makes_a_limit_unlimited(net22):
+    """A scaled RATE_A of 0 would read as MATPOWER's 'unlimited': the limits that exist stay
+    finite and > 0, in the network and in the tables written from it."""
+    m = apply_modifications(net22, [{"rate": 1e-6}])
+    lim = np.isfinite(net22.rate_a)
+    assert lim.any() and np.array_equal(np.isfinite(m.rate_a), lim) and np.all(m.rate_a[lim] > 0)
+    from acopfbench.grid import matpower as mp
+    rows = net22.branch_rows[lim]
+    assert np.all(m.case.tables["branch"][rows, mp.RATE_A] > 0)
+
+
+def test_unknown_elements_are_listed_in_a_bounded_line(net22):
+    with pytest.raises(ConfigError) as exc:
+        apply_modifications(net22, [{"load": 1.0, "buses": list(range(1000, 21000))}])
+    msg = str(exc.value)
+    assert len(msg) < 300 and "(19992 more)" in msg and "20000 of the 20000 given are not" in msg
 
 
 def test_modifications_change_the_cache_key_and_enter_the_content(net22):
@@ -89,6 +118,12 @@ def test_the_parsed_case_carries_the_modifications(net22, tmp_path):
 # ------------------------------------------------------------------------------------------------
 # through the commands
 # ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["acopfbench-solve", "acopfbench-discover"])
+def test_rate_zero_exits_2(tmp_path, name):
+    from tests.test_entry_points import one_line, script
+    one_line(script(name, "22", "--modify", "[{rate: 0}]", cwd=tmp_path), "modify[0].rate=0: expected a scale factor > 0")
+
 
 @pytest.mark.parametrize("name, args", [
     ("acopfbench-solve", ["22", "--modify", "[{vm: 0.9}]"]),

@@ -211,6 +211,20 @@ def repair_command(spec: DatasetSpec, cache_dir: Path) -> str:
     return "python -m acopfbench.build_data " + " ".join(parts) + f" data.cache_dir={cache_dir}"
 
 
+def _why_not_created(root: Path, exc: OSError) -> str:
+    """Why ``root`` could not be created, naming the part of its path that stops it."""
+    import errno
+    if exc.errno == errno.ENAMETOOLONG:
+        long = max(root.parts, key=len)
+        return f"a name in the path is too long for the file system ({len(long.encode())} bytes: {long[:24]}...)"
+    for parent in [root, *root.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is a file, not a folder"
+            break
+    return exc.strerror or str(exc)
+
+
 def build_dataset(spec: DatasetSpec, cache_dir: str | Path | None = None, n_jobs: int = -1,
                   backend: str = "loky", scheduler_address: str | None = None,
                   progress: bool | None = None, need_local: bool = False) -> LabelledDataset:
@@ -231,8 +245,9 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path | None = None, n_jobs
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise CacheIntegrityError(f"{root}: the dataset folder is absent and cannot be created ({exc.strerror}); "
-                                  f"build it where the cache is writable: `{repair}`") from None
+        raise CacheIntegrityError(f"{root}: the dataset folder is absent and cannot be created ({_why_not_created(root, exc)}); "
+                                  f"choose a cache folder that can be created: data.cache_dir=<folder> (or "
+                                  f"$ACOPFBENCH_CACHE), e.g. data.cache_dir=runs/datasets") from None
     store = DatasetStore(root)
     writable = store.writable()
     with store.locked(exclusive=writable):

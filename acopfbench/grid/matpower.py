@@ -182,7 +182,7 @@ def read_case(path: str | Path) -> MatpowerCase:
     except OSError as exc:
         raise MatpowerParseError(path, 0, f"cannot read file: {exc.strerror}") from None
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a byte-order mark (as Windows editors write) is no content
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         raise MatpowerParseError(

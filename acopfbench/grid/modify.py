@@ -12,7 +12,7 @@ some elements by ``buses`` (bus numbers), ``gens`` (1-based rows of ``mpc.gen``)
 ``vm_scale: [a, b]``          multiply vmin by ``a`` and vmax by ``b``
 ``qmin: q``, ``qmax: q``      set generators' Q bounds (MVAr)
 ``pg_scale: s``               scale generators' Pmin and Pmax by ``s`` (``qg_scale``: Qmin, Qmax)
-``rate: s``                   scale line limits (RATE_A) by ``s``
+``rate: s``                   scale line limits (RATE_A) by ``s > 0`` (unlimited lines stay unlimited)
 ``drop_line_limits: true``    no thermal limits
 ``linear_cost: true``         keep only the constant and linear cost terms
 ============================  =================================================================
@@ -27,6 +27,7 @@ a :class:`~acopfbench.core.errors.ConfigError` naming it.
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import re
 from collections.abc import Mapping, Sequence
@@ -49,6 +50,23 @@ def _scale(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
         raise ConfigError(f"{where}={value!r}: expected a scale factor >= 0")
     return float(value)
+
+
+def _limit_scale(value, where: str) -> float:
+    """A scale factor of a limit: > 0, since a RATE_A of 0 is MATPOWER's "unlimited" (a scale of 0
+    would remove the limits it means to tighten)."""
+    s = _scale(value, where)
+    if s <= 0:
+        raise ConfigError(f"{where}={value!r}: expected a scale factor > 0 (a RATE_A of 0 is MATPOWER's "
+                          f"'unlimited'; to remove line limits say drop_line_limits: true)")
+    return s
+
+
+def _shown(values, n: int = 8) -> str:
+    """At most ``n`` of ``values`` for an error message, with the count of the rest."""
+    values = list(values)
+    more = f", ... ({len(values) - n} more)" if len(values) > n else ""
+    return "[" + ", ".join(str(v) for v in values[:n]) + more + "]"
 
 
 def _number(value, where: str) -> float:
@@ -83,7 +101,8 @@ def _selected(net, mod: Mapping, i: int, element: str) -> np.ndarray:
         bad = [r for r in want if int(r) not in lookup]
         idx = [lookup.get(int(r), -1) for r in want]
     if bad:
-        raise ConfigError(f"{_where(i, key)}={want}: {element} {bad[0]} is not in {net.name}")
+        raise ConfigError(f"{_where(i, key)}={_shown(want)}: {element} {bad[0]} is not in {net.name}"
+                          f"{f' ({len(bad)} of the {len(want)} given are not)' if len(bad) > 1 else ''}")
     return np.array(idx, dtype=int)
 
 
@@ -118,7 +137,14 @@ def _apply_one(net, key: str, value, mod: Mapping, i: int) -> None:
         getattr(net, lo)[g] *= s
         getattr(net, hi)[g] *= s
     elif key == "rate":
-        net.rate_a[_selected(net, mod, i, "branch")] *= _scale(value, w)
+        b = _selected(net, mod, i, "branch")
+        s = _limit_scale(value, w)
+        scaled = net.rate_a[b] * s
+        lost = np.flatnonzero(np.isfinite(net.rate_a[b]) & (scaled <= 0))
+        if lost.size:  # an underflow to 0 would read as MATPOWER's "unlimited"
+            raise ConfigError(f"{w}={value!r}: scales the limit of branch row {int(net.branch_rows[b[lost[0]]]) + 1} "
+                              f"to 0, which MATPOWER reads as unlimited; expected a larger factor")
+        net.rate_a[b] = scaled
     elif key in ("drop_line_limits", "linear_cost"):
         if value is not True:
             raise ConfigError(f"{w}={value!r}: expected true")
@@ -172,6 +198,11 @@ def _apply_to_case(case, net, key: str, value, mod: Mapping, i: int) -> None:
                 gc[r, 4:4 + n - 2] = 0.0
 
 
+def _fmt(x) -> str:
+    """A value in a label: numbers as ``%g``, anything else (not yet checked) as its text."""
+    return f"{x:g}" if isinstance(x, (int, float)) and not isinstance(x, bool) else str(x)
+
+
 def label(mods: list[dict]) -> str:
     """A short, file-name-safe label of ``mods`` (``vm0.9_1.1+load0.9``)."""
     parts = []
@@ -179,9 +210,26 @@ def label(mods: list[dict]) -> str:
         for k, v in mod.items():
             if k in SELECTORS:
                 continue
-            val = "_".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple)) else ("" if v is True else f"{v:g}")
+            val = "_".join(_fmt(x) for x in v) if isinstance(v, (list, tuple)) else ("" if v is True else _fmt(v))
             parts.append(f"{k}{val}")
     return re.sub(r"[^A-Za-z0-9._-]", "", "+".join(parts))[:60]
+
+
+@functools.cache
+def _yaml_loader():
+    """PyYAML's safe loader with YAML 1.2's floats (``1e-3``, ``2E5``: text under YAML 1.1), so that
+    ``--modify`` reads numbers as Hydra's overrides of a run do."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)?\.?[0-9_]*(?:[eE][-+]?[0-9]+)$|^[-+]?(?:[0-9][0-9_]*)\.[0-9_]*$"
+                   r"|^[-+]?\.[0-9_]+$|^[-+]?\.(?:inf|Inf|INF)$|^\.(?:nan|NaN|NAN)$"),
+        list("-+0123456789."))
+    return Loader
 
 
 def normalise(mods) -> list[dict]:
@@ -190,13 +238,19 @@ def normalise(mods) -> list[dict]:
     if mods is None or mods == "" or (isinstance(mods, Sequence) and not isinstance(mods, str) and not len(mods)):
         return []
     if isinstance(mods, str):
+        text = mods
         import yaml
         try:
-            mods = yaml.safe_load(mods)
+            mods = yaml.load(text, Loader=_yaml_loader())
         except yaml.YAMLError as exc:
-            raise ConfigError(f"modify={mods!r}: not a YAML/JSON list ({str(exc).splitlines()[0]})") from None
+            raise ConfigError(f"modify={text!r}: not a YAML/JSON list ({str(exc).splitlines()[0]})") from None
+        if not isinstance(mods, (Mapping, list)):
+            raise ConfigError(f"modify={text!r}: expected a list of modifications such as '[{{load: 1.1}}]' "
+                              f"(or one mapping '{{load: 1.1}}'), not a single {type(mods).__name__}")
     if isinstance(mods, Mapping):
         mods = [mods]
+    if not isinstance(mods, Sequence) or isinstance(mods, (str, bytes)):
+        raise ConfigError(f"modify={mods!r}: expected a list of modifications such as [{{load: 1.1}}]")
     out = []
     for i, mod in enumerate(mods):
         try:
