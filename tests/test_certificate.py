@@ -316,3 +316,19 @@ def test_certifier_escalates_to_sdp_where_soc_is_loose():
     assert Certifier(net).settings()["relaxations"][1]["kind"] == "sdp_conic_dual"
     with pytest.raises(CertificateError, match="'qc'"):
         Certifier(net, kinds=("soc", "qc"))
+
+
+@pytest.mark.parametrize("kind", ["soc", "sdp"])
+def test_an_infeasible_relaxation_gives_no_bound(kind):
+    """WB2 at 1.4x its load is beyond its loadability: Clarabel reports PrimalInfeasible, and the
+    number proved from its infeasibility ray (2461.75 SOC, 2352.34 SDP before this rule) is no
+    bound: success False, lower_bound NaN, ``infeasible`` True; at nominal load a bound as before."""
+    net = _shared("bukhsh/WB2.m")
+    rel = ConicRelaxation(net, kind)
+    res = rel.solve(net.pd * 1.4, net.qd * 1.4)
+    assert res.status == "PrimalInfeasible" and res.infeasible
+    assert not res.success and math.isnan(res.lower_bound) and math.isnan(res.bound_loss)
+    nominal = rel.solve()
+    assert nominal.success and not nominal.infeasible and nominal.lower_bound == pytest.approx(877.78, abs=0.01)
+    _, gap, certified = Certifier(net, kinds=(kind,)).certify(900.0, net.pd * 1.4, net.qd * 1.4)
+    assert math.isnan(gap) and not certified

@@ -41,6 +41,10 @@ DEFAULT_CLARABEL_SETTINGS: dict = {
 
 KINDS = ("soc", "sdp")
 
+#: Clarabel statuses after which no lower bound is reported (``success`` False): the relaxation is
+#: (or looks) primal infeasible, so its ``z`` is an infeasibility ray, not a dual point of an optimum.
+INFEASIBLE_STATUSES = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
 
 @dataclass
 class CertificateResult:
@@ -50,7 +54,9 @@ class CertificateResult:
     e.g. Clarabel returned no usable dual); ``solver_dual_objective`` and ``solver_objective`` are
     Clarabel's own dual and primal objectives ($/h), for comparison (neither is a proof);
     ``bound_loss = solver_dual_objective - lower_bound`` is what making the bound rigorous cost.
-    ``solve_time_s`` is Clarabel's own time, ``verify_time_s`` the exact evaluation's."""
+    ``solve_time_s`` is Clarabel's own time, ``verify_time_s`` the exact evaluation's.  After a
+    status of infeasibility (:data:`INFEASIBLE_STATUSES`) ``success`` is False and ``lower_bound``
+    NaN; ``infeasible`` says whether Clarabel proved it."""
 
     kind: str
     status: str
@@ -68,6 +74,9 @@ class CertificateResult:
     n_cones: int = 0
     bound_loss: float = float("nan")
     pg: np.ndarray = field(repr=False, default=None)
+    #: Clarabel proved the relaxation primal infeasible (status ``PrimalInfeasible``): since the
+    #: relaxation contains the ACOPF's feasible set, the ACOPF has no solution at these loads
+    infeasible: bool = False
 
     def summary(self) -> dict:
         return {"case": self.case, "kind": self.kind, "status": self.status, "success": self.success,
@@ -75,7 +84,7 @@ class CertificateResult:
                 "solver_dual_objective": self.solver_dual_objective, "bound_loss": self.bound_loss,
                 "iterations": self.iterations, "solve_time_s": self.solve_time_s,
                 "verify_time_s": self.verify_time_s, "build_time_s": self.build_time_s,
-                "max_clique": self.max_clique, "n_cones": self.n_cones}
+                "max_clique": self.max_clique, "n_cones": self.n_cones, "infeasible": self.infeasible}
 
 
 def relaxation_settings(kind: str, settings: dict | None = None) -> dict:
@@ -295,13 +304,18 @@ class ConicRelaxation:
         t_verify = time.perf_counter() - t0
         fx = self.c0 + float(self.c1 @ x + self.c2 @ (x * x)) if np.all(np.isfinite(x)) else float("nan")
         dual = self.c0 + self.cost_scale * float(sol.obj_val_dual)
-        ok = bool(np.isfinite(lb))
+        # a status of infeasibility: Clarabel's z is then a ray that certifies it, not a dual point
+        # of an optimum, and the number proved from it is no bound to report (it only grows with
+        # the ray's scale); PrimalInfeasible proves the relaxation (so the ACOPF) infeasible,
+        # AlmostPrimalInfeasible proves nothing
+        infeasible = status == "PrimalInfeasible"
+        ok = bool(np.isfinite(lb)) and status not in INFEASIBLE_STATUSES
         return CertificateResult(
             kind=self.kind, status=status, success=ok, lower_bound=lb if ok else float("nan"),
             solver_objective=fx, solver_dual_objective=dual, iterations=int(sol.iterations),
             solve_time_s=float(sol.solve_time), verify_time_s=t_verify, build_time_s=self.build_time_s,
             settings=self.settings(), case=self.net.name, max_clique=self.max_clique, n_cones=self.n_cones,
-            bound_loss=dual - lb if ok else float("nan"), pg=x[self.i_pg],
+            bound_loss=dual - lb if ok else float("nan"), pg=x[self.i_pg], infeasible=infeasible,
         )
 
 
