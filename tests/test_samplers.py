@@ -105,3 +105,18 @@ def test_every_sampler_has_a_sentence_and_a_content():
         extra = {"file": str(example_profile())} if name == "profile" else {}
         s = make_sampler({"name": name, **extra})
         assert s.content(0)["kind"] == name and len(s.sentence()) > 40
+
+
+def test_a_spec_draws_with_its_sampler_and_keys_it():
+    from acopfbench.data.spec import DatasetSpec
+    from acopfbench.grid.cases import load_case
+    net = load_case("22")
+    plain = DatasetSpec(net, variation=0.01)
+    same = DatasetSpec(net, sampler=make_sampler({"name": "uniform_per_bus", "variation": 0.01}))
+    wide = DatasetSpec(net, sampler=make_sampler({"name": "glocal", "l": 0.8, "u": 1.2, "sigma": 0.15}))
+    assert same.key() == plain.key() and same.sampler is None  # the paper's sampler keeps today's key
+    assert wide.key() != plain.key() and wide.content()["sampler"]["kind"] == "glocal"
+    np.testing.assert_array_equal(plain.loads([3])[0], same.loads([3])[0])
+    pd_w, _ = wide.loads(range(200))
+    total = pd_w.sum(1) / net.pd.sum()
+    assert (total.max() - total.min()) / np.median(total) > 0.25

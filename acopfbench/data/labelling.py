@@ -30,14 +30,13 @@ from acopfbench.data.spec import (ANCHOR_RTOL, ANCHOR_SAMPLES, LAGRANGIAN_SOLVES
 # ------------------------------------------------------------------------------------------------
 
 def sample_loads(net: Network, indices, variation: float, seed: int):
-    """Loads (pd, qd), each (len(indices), n_bus) p.u., of the given sample indices."""
-    indices = np.atleast_1d(np.asarray(indices, dtype=int))
+    """Loads (pd, qd), each (len(indices), n_bus) p.u., of the given sample indices under the
+    paper's sampler (``uniform_per_bus``, :mod:`acopfbench.data.samplers`); a dataset draws with its
+    spec's sampler (:meth:`DatasetSpec.loads`)."""
+    from acopfbench.data.samplers import UniformPerBus
     if not (0 <= variation < 1):
         raise ValueError(f"load variation must be in [0, 1), got {variation}")
-    f = np.empty((len(indices), net.n_bus))
-    for r, k in enumerate(indices):
-        f[r] = np.random.default_rng([int(seed), int(k)]).uniform(1 - variation, 1 + variation, net.n_bus)
-    return net.pd * f, net.qd * f
+    return UniformPerBus(variation=variation).draw(net.pd, net.qd, indices, seed)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -225,7 +224,7 @@ def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[p
     (a retry reached branch ``j``'s point, see :func:`landed_on`)."""
     ctx = _context(spec)
     nlp: ACOPF = ctx["acopf"]
-    pds, qds = sample_loads(spec.net, indices, spec.variation, spec.seed)
+    pds, qds = spec.loads(indices)
     sample_rows, sol_rows = [], []
     for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
         results = _branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)
@@ -261,7 +260,7 @@ def lagrangian_anchors(spec: DatasetSpec, branches: list[Branch], lag) -> dict[i
         if r.success:
             cands[b].append((r.lam_p, r.lam_q, net.pd, net.qd))
     idx = np.arange(ANCHOR_SAMPLES)
-    pds, qds = sample_loads(net, idx, spec.variation, spec.seed)
+    pds, qds = spec.loads(idx)
     for pd_, qd_ in zip(pds, qds):
         for b, (res, _, status) in enumerate(_branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)):
             if status == "ok":

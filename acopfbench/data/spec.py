@@ -22,6 +22,7 @@ from acopfbench.core.errors import ConfigError
 from acopfbench.data.checks import (CERTIFICATE_CHOICES, LAGRANGIAN_SOLVES,  # noqa: F401  (re-exported)
                                      certificate_choice, check_count)
 from acopfbench.grid.network import Network
+from acopfbench.data.samplers import Sampler, UniformPerBus
 from acopfbench.certify.relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
 
 #: ``data.certificate=true``: the historical bound, IPOPT's primal objective of the SOC relaxation
@@ -61,6 +62,10 @@ class DatasetSpec:
     #: how the Lagrangian targets are minimised: "flat" (each from the variant's fixed start) or
     #: "continuation" (from anchors, :func:`acopfbench.data.labelling.lagrangian_targets`)
     lagrangian_solve: str = "flat"
+    #: the load sampler (:mod:`acopfbench.data.samplers`); None: ``uniform_per_bus`` with ``variation``
+    #: (the paper's draw, whose content, hence every key made before samplers existed, is unchanged;
+    #: a ``UniformPerBus`` given here is held as its ``variation``)
+    sampler: Sampler | None = None
 
     def __post_init__(self):
         if self.lagrangian_solve not in LAGRANGIAN_SOLVES:
@@ -68,9 +73,23 @@ class DatasetSpec:
         check_count("data.n_samples", self.n_samples)
         check_count("data.shard_size", self.shard_size)
         self.certificate = certificate_choice(self.certificate)
-        if not 0 <= self.variation < 1:
-            raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
-                              f"so v must be in [0, 1)")
+        if isinstance(self.sampler, UniformPerBus):  # the paper's sampler is held as ``variation`` alone
+            self.variation, self.sampler = self.sampler.variation, None
+        if self.sampler is None:
+            if not 0 <= self.variation < 1:
+                raise ConfigError(f"data.variation={self.variation!r}: the per-bus load factor is U(1 - v, 1 + v), "
+                                  f"so v must be in [0, 1)")
+        else:
+            self.sampler.check()
+
+    @property
+    def load_sampler(self) -> Sampler:
+        """The sampler that draws this dataset's loads (``uniform_per_bus`` with ``variation`` by default)."""
+        return self.sampler if self.sampler is not None else UniformPerBus(variation=self.variation)
+
+    def loads(self, indices):
+        """Loads (pd, qd), each (len(indices), n_bus) p.u., of the sample ``indices`` (the sampler's draw)."""
+        return self.load_sampler.draw(self.net.pd, self.net.qd, indices, self.seed)
 
     def content(self) -> dict:
         """The content-defining settings (JSON-serialisable)."""
@@ -79,7 +98,7 @@ class DatasetSpec:
             "package_version": __version__,
             "network": self.net.fingerprint(),
             "case": self.net.name,
-            "sampler": {"kind": "uniform_per_bus", "variation": self.variation, "seed": self.seed},
+            "sampler": self.load_sampler.content(self.seed),
             "acopf_options": self.acopf_options,
             "warm_options": self.warm_options,
             "certificate": self.certificate,
