@@ -80,7 +80,6 @@ def test_profile_is_min_max_scaled_and_cycled(tmp_path):
     ({"name": "glocl"}, r"data\.sampler\.name='glocl': no such load sampler \(did you mean glocal\?\)"),
     ({"name": "uniform_per_bus", "variation": 1.0}, r"data\.sampler\.variation=1\.0: expected a number < 1"),
     ({"name": "per_load_uniform", "l": "a"}, r"data\.sampler\.l='a': expected a finite number"),
-    ({"name": "profile"}, r"data\.sampler\.file is not set"),
     ({"name": "profile", "file": "/nonexistent.csv"}, r"data\.sampler\.file='/nonexistent\.csv': no such file"),
     ({"name": "profile", "file": str(example_profile()), "u": "max"}, r"data\.sampler\.u='max'"),
 ])

@@ -294,6 +294,8 @@ def make_sampler(cfg) -> Sampler:
         raise ConfigError(f"{KEY}.name={name!r}: no such load sampler{f' (did you mean {near[0]}?)' if near else ''}; "
                           f"valid: {', '.join(SAMPLERS)}")
     cls = SAMPLERS[name]
+    if name == "profile" and not d.get("file"):
+        d["file"] = str(example_profile())  # the shipped example, as conf/data/sampler/profile.yaml says
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(d) - known)
     if unknown:
