@@ -89,3 +89,37 @@ def test_unknown_certificate_refused(net22, value):
 def test_cache_key_depends_on_certificate_kind(net22):
     keys = {DatasetSpec(net22, certificate=c).key() for c in ("soc", "sdp", True, False)}
     assert len(keys) == 4
+
+
+def test_every_start_labelling_finds_the_optima_and_records_the_infeasible(net22, branches22):
+    """From every start (data.random_starts set): a row per nominal branch, then the flat start and
+    the random starts; on the 22-bus ring at +-20 % loads both optima persist (n_optima 2, the
+    extra starts merged with them), the default labelling's rows and key are untouched."""
+    from acopfbench.data.samplers import make_sampler
+    wide = make_sampler({"name": "glocal", "l": 0.8, "u": 1.2, "sigma": 0.15})
+    spec = DatasetSpec(net22, n_samples=2, sampler=wide, random_starts=2, lagrangian_variants=())
+    smp, sol = label_samples(spec, branches22, [0, 1])
+    assert list(smp.n_optima) == [2, 2] and list(smp.status) == ["ok", "ok"]
+    assert sol.groupby("sample").size().tolist() == [5, 5]  # 2 nominal + flat + 2 random
+    extra = sol[sol.branch >= 2]
+    assert list(extra.attempt[:3]) == ["flat", "random0", "random1"]
+    assert extra.status.str.startswith("merged_with_").all()
+    assert (smp.f_global == sol[sol.label == "global"].set_index("sample").objective.loc[smp["sample"]].values).all()
+    assert "label_starts" in spec.content() and "label_starts" not in DatasetSpec(net22).content()
+    plain_smp, _ = label_samples(DatasetSpec(net22, n_samples=1, lagrangian_variants=()), branches22, [0])
+    assert "status" not in plain_smp and "n_optima" not in plain_smp
+
+
+def test_a_load_beyond_loadability_is_infeasible_not_dropped():
+    """WB2 at 1.4x its load: no start converges and the SOC relaxation is proved infeasible, so
+    the sample is kept with status infeasible (no global label, no bound)."""
+    from tests.conftest import shared_network
+    from acopfbench.data.samplers import make_sampler
+    net = shared_network("bukhsh/WB2.m")
+    spec = DatasetSpec(net, n_samples=1, random_starts=1, lagrangian_variants=(),
+                       sampler=make_sampler({"name": "glocal", "l": 1.4, "u": 1.4, "sigma": 0.0}))
+    branches, _ = nominal_branches(DatasetSpec(net, n_samples=1, lagrangian_variants=(), certificate=False))
+    smp, sol = label_samples(spec, branches, [0])
+    assert smp.status.tolist() == ["infeasible"] and smp.n_optima.tolist() == [0]
+    assert smp.global_branch.tolist() == [-1] and np.isnan(smp.lower_bound.iloc[0])
+    assert (sol.status == "failed").all() and len(sol) == len(branches) + 2

@@ -136,14 +136,28 @@ def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetS
     return tries
 
 
+def extra_starts(spec: DatasetSpec, nlp: ACOPF, k: int) -> list[tuple[str, object]]:
+    """The starts besides the nominal optima's continuations that label sample ``k`` when the spec
+    labels from every start: the flat start and ``spec.random_starts`` random starts, each drawn
+    from ``(seed, k, i)`` alone (so shards and workers never change them)."""
+    from acopfbench.opf.start import random_start
+    out: list[tuple[str, object]] = [("flat", "flat")]
+    for i in range(spec.random_starts or 0):
+        seed = int(np.random.default_rng([int(spec.seed), int(k), 7919, i]).integers(2 ** 31 - 1))
+        out.append((f"random{i}", random_start(nlp, seed)))
+    return out
+
+
 def _branch_statuses(tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> list[tuple[SolveResult, str, str]]:
     """(result, attempt, status) per branch: ``ok``, ``failed``, ``landed_on_branch_<j>`` (the
-    label guard, :func:`landed_on`) or ``merged_with_<j>`` (the same point as cheaper branch j)."""
+    label guard, :func:`landed_on`) or ``merged_with_<j>`` (the same point as cheaper branch j).
+    Rows past the nominal branches (the extra starts of :func:`extra_starts`) have no branch of
+    their own to land off: they are ``ok`` unless an earlier row holds the same point."""
     results: list[tuple[SolveResult, str, str]] = []
     for b, (res, attempt) in enumerate(tries):
         status = "ok" if res.success else "failed"
         if res.success:
-            j = landed_on(b, tries, branches) if attempt != "warm" else None
+            j = landed_on(b, tries, branches) if attempt != "warm" and b < len(branches) else None
             if j is not None:
                 status = f"landed_on_branch_{j}"
             else:
@@ -166,27 +180,38 @@ def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float) -> dic
         rel = ctx["soc"].solve(pd_, qd_)
         lb = rel.lower_bound if rel.success else np.nan
         status, t = rel.status, rel.solve_time_s
+        infeasible = False  # IPOPT's infeasibility is no proof
     else:
         res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
         lb = res.lower_bound if res.success else np.nan
         status, t = res.status, res.solve_time_s + res.verify_time_s
+        infeasible = bool(res.infeasible)
     gap = (f_global - lb) / f_global if np.isfinite(f_global) and np.isfinite(lb) else np.nan
     out = {"lower_bound": lb, "gap": gap, "certified": bool(np.isfinite(gap) and gap <= CERTIFIED_GAP),
            "cert_relaxation": kind, "cert_rigorous": kind != LEGACY_CERTIFICATE, "cert_status": status,
            "cert_time_s": t}
     if kind == LEGACY_CERTIFICATE:
         out.update(soc_status=status, soc_time_s=t)
+    if spec.every_start:
+        out["_infeasible"] = infeasible  # read by _sample_row, not a column
     return out
 
 
 def _sample_row(ctx: dict, spec: DatasetSpec, k, pd_, qd_, results, have_global: bool, g_branch: int,
                 n_ok: int) -> dict:
-    """The samples-table row of sample ``k``, with its certificate when the spec asks for one."""
+    """The samples-table row of sample ``k``, with its certificate when the spec asks for one.
+    Labelled from every start, it also has ``n_optima`` (the distinct optima found) and ``status``:
+    ``ok`` (an optimum found), ``infeasible`` (none, and the relaxation is proved infeasible, so the
+    ACOPF has no solution at this load) or ``failed`` (none, and no such proof)."""
     f_global = results[g_branch][0].objective if have_global else np.nan
     srow = {"sample": int(k), "pd": pd_, "qd": qd_, "n_ok": n_ok, "global_branch": g_branch,
             "f_global": f_global}
     if spec.certificate_kind:
         srow.update(_certificate(ctx, spec, pd_, qd_, f_global))
+    if spec.every_start:
+        srow["n_optima"] = n_ok
+        srow["status"] = "ok" if n_ok else ("infeasible" if srow.pop("_infeasible", False) else "failed")
+    srow.pop("_infeasible", None)
     return srow
 
 
@@ -221,15 +246,22 @@ def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[p
 
     Branch statuses: ``ok``; ``failed`` (IPOPT's status in ``ipopt_status``); ``merged_with_<j>``
     (the same point as the cheaper branch ``j``: the branch vanished); ``landed_on_branch_<j>``
-    (a retry reached branch ``j``'s point, see :func:`landed_on`)."""
+    (a retry reached branch ``j``'s point, see :func:`landed_on`).  From every start
+    (``spec.random_starts`` set), rows ``n_nominal``, ``n_nominal + 1``, ... follow the nominal
+    branches, one per extra start (:func:`extra_starts`; ``attempt`` ``flat``, ``random<i>``)."""
     ctx = _context(spec)
     nlp: ACOPF = ctx["acopf"]
     pds, qds = spec.loads(indices)
     sample_rows, sol_rows = [], []
     for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
-        results = _branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)
+        tries = _solve_branches(nlp, branches, pd_, qd_, spec)
+        if spec.every_start:
+            tries += [(nlp.solve(pd_, qd_, start=start), name) for name, start in extra_starts(spec, nlp, k)]
+        results = _branch_statuses(tries, branches)
         ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
-        have_global = bool(ok) and results[0][2] == "ok"
+        # by continuation alone, a sample has a global label only where the nominal global branch
+        # reached its own optimum; from every start, the best optimum any start found
+        have_global = bool(ok) and (spec.every_start or results[0][2] == "ok")
         g_branch = min(ok, key=lambda t: t[1].objective)[0] if have_global else -1
         srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok))
         sample_rows.append(srow)

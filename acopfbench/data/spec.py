@@ -66,6 +66,11 @@ class DatasetSpec:
     #: (the paper's draw, whose content, hence every key made before samplers existed, is unchanged;
     #: a ``UniformPerBus`` given here is held as its ``variation``)
     sampler: Sampler | None = None
+    #: how each sample is labelled: None, by continuation of the nominal optima (the nominal global
+    #: branch falling back to the flat start; every dataset made before this setting); an integer
+    #: ``k >= 0``, from every start: each nominal optimum's continuation, the flat start and ``k``
+    #: random starts, equal optima merged (:func:`acopfbench.data.labelling.label_samples`)
+    random_starts: int | None = None
 
     def __post_init__(self):
         if self.lagrangian_solve not in LAGRANGIAN_SOLVES:
@@ -73,6 +78,11 @@ class DatasetSpec:
         check_count("data.n_samples", self.n_samples)
         check_count("data.shard_size", self.shard_size)
         self.certificate = certificate_choice(self.certificate)
+        if self.random_starts is not None:
+            k = self.random_starts
+            if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+                raise ConfigError(f"data.random_starts={k!r}: expected an integer >= 0 (random starts per sample, "
+                                  f"besides the flat start and the nominal optima), or null (continuation only)")
         if isinstance(self.sampler, UniformPerBus):  # the paper's sampler is held as ``variation`` alone
             self.variation, self.sampler = self.sampler.variation, None
         if self.sampler is None:
@@ -105,7 +115,15 @@ class DatasetSpec:
             "relaxation": self._relaxation_content(),
             "discovery": self.discovery,
             "shard_size": self.shard_size,
-        } | ({"modifications": self.net.modifications} if self.net.modifications else {})
+        } | ({"modifications": self.net.modifications} if self.net.modifications else {}) | (
+            {"label_starts": {"continuation": True, "flat": True, "random": self.random_starts,
+                              "random_sigma": "acopfbench.opf.start.RANDOM_START_SIGMA"}}
+            if self.random_starts is not None else {})
+
+    @property
+    def every_start(self) -> bool:
+        """Each sample labelled from every start (``random_starts`` set), not by continuation alone."""
+        return self.random_starts is not None
 
     @property
     def certificate_kind(self) -> str:
