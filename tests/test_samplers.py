@@ -119,3 +119,19 @@ def test_a_spec_draws_with_its_sampler_and_keys_it():
     pd_w, _ = wide.loads(range(200))
     total = pd_w.sum(1) / net.pd.sum()
     assert (total.max() - total.min()) / np.median(total) > 0.25
+
+
+def test_max_feasible_scaling_brackets_the_solver_loadability():
+    """WB2 solves at 1.2x its load and not at 1.3x (acopfbench-solve --modify '[{load: ...}]'): u*
+    lies between, the first failing trial within the tolerance above it; a profile sampler with
+    u: max_feasible gets it and scales into [(1 - r) u*, u*]."""
+    from acopfbench.data.samplers import max_feasible_scaling, resolve
+    from tests.conftest import shared_network
+    net = shared_network("bukhsh/WB2.m")
+    u, info = max_feasible_scaling(net, tol=1e-3)
+    assert 1.2 <= u < 1.3 and info["first_failure"] - u <= 1e-3 * u + 1e-12
+    s, meta = resolve(make_sampler({"name": "profile", "u": "max_feasible", "r": 0.4, "sigma": 0}), net)
+    assert s.u_star == meta["u_star"] == u and s.bounds() == (pytest.approx(0.6 * u), u)
+    pd, _ = s.draw(net.pd, net.qd, range(96), 0)
+    f = pd.sum(1) / net.pd.sum()
+    assert f.max() == pytest.approx(u) and f.min() == pytest.approx(0.6 * u)
