@@ -29,7 +29,8 @@ CASES = REPO / "acopfbench" / "grid" / "cases"
 SHARED = Path(os.environ.get("ACOPFBENCH_CASES", REPO.parent / "shared" / "cases"))
 TARGETS = {"acopfbench": "acopfbench.app.main:cli", "acopfbench-solve": "acopfbench.app.solve:main",
            "acopfbench-discover": "acopfbench.app.discover:main",
-           "acopfbench-build-data": "acopfbench.app.build_data:main", "acopfbench-report": "acopfbench.app.report:main"}
+           "acopfbench-build-data": "acopfbench.app.build_data:main", "acopfbench-report": "acopfbench.app.report:main",
+           "acopfbench-export": "acopfbench.app.export:main"}
 
 #: name -> (base case, statements appended) of the probe files
 FILES = {
@@ -71,6 +72,22 @@ PROBES = {
     "report.level=1.5": ("acopfbench-report", ["report.level=1.5"]),
     "report.level=-0.5": ("acopfbench-report", ["report.level=-0.5"]),
 }
+#: issue 26's probes of the new doors (modifications, cache folders, stores, exports)
+BUS_IDS = ",".join(str(b) for b in range(1000, 21000))
+PROBES.update({
+    "modify rate: 0": ("acopfbench-solve", ["22", "--modify", "[{rate: 0}]"]),
+    "modify load: 1e-3 (YAML 1.2 number)": ("acopfbench-solve", ["22", "--modify", "[{load: 1e-3}]", "--json"]),
+    "--modify load (a word, not a list)": ("acopfbench-solve", ["22", "--modify", "load"]),
+    "20 000 unknown bus ids": ("acopfbench-solve", ["22", "--modify", f"[{{load: 1.0, buses: [{BUS_IDS}]}}]"]),
+    "case file with a UTF-8 BOM": ("acopfbench-solve", ["{d}/bom.m", "--json"]),
+    "modify=[{load: abc}] on a run": ("acopfbench", ["case=22", "modify=[{load: abc}]"]),
+    "cache folder under a file": ("acopfbench-build-data", ["case=22", "data.n_samples=20", "data.cache_dir={d}/afile/sub"]),
+    "cache folder name too long": ("acopfbench-build-data", ["case=22", "data.n_samples=20",
+                                                             "data.cache_dir={d}/" + "x" * 300]),
+    "report on a 0-byte store": ("acopfbench-report", ["tracking.uri=sqlite:///{d}/empty.db"]),
+    "store path is a folder (report)": ("acopfbench-report", ["tracking.uri=sqlite:///{d}"]),
+})
+
 SLOW = {
     "sweep case=22,nope": ("acopfbench", ["-m", "case=22,nope", "data.n_samples=40", "data.certificate=false",
                                           "model.max_epochs=3"]),
@@ -86,19 +103,29 @@ def write_files(d: Path) -> None:
         if name == "base_abc.m":
             text = text.replace("mpc.baseMVA = 100;", "mpc.baseMVA = 'abc';")
         (d / name).write_text(text + ("\n" + extra + "\n" if extra else ""))
+    (d / "bom.m").write_bytes(b"\xef\xbb\xbf" + (CASES / "case22loop.m").read_bytes())  # a Windows editor's BOM
+    (d / "afile").write_text("a file where a folder is asked for\n")
+    (d / "empty.db").write_bytes(b"")
+
+
+def _short(line: str, n: int = 400) -> str:
+    """A first line as the table shows it: at most ``n`` characters (the full length has its own column)."""
+    return line if len(line) <= n else line[:n] + f" ... [{len(line)} characters]"
 
 
 def run_probe(name: str, script: str, args: list[str], root: Path) -> dict:
     d = root / f"p{len(list(root.iterdir()))}"
     d.mkdir()
     write_files(d)
-    args = [a.format(d=d) for a in args]
+    args = [a.replace("{d}", str(d)) for a in args]
     if script != "acopfbench-solve" and script != "acopfbench-discover":
-        args += [f"tracking.uri=sqlite:///{d / 'mlflow.db'}"]
+        if not any(a.startswith("tracking.uri=") for a in args):
+            args += [f"tracking.uri=sqlite:///{d / 'mlflow.db'}"]
         if script == "acopfbench-report":
             args += [f"report.out_dir={d / 'report'}"]
         else:
-            args += [f"data.cache_dir={d / 'datasets'}", f"hydra.run.dir={d / 'run'}",
+            args += ([] if any(a.startswith("data.cache_dir=") for a in args) else [f"data.cache_dir={d / 'datasets'}"])
+            args += [f"hydra.run.dir={d / 'run'}",
                      f"hydra.sweep.dir={d / 'sweep'}"]
     module, fn = TARGETS[script].split(":")
     code = f"import sys; sys.argv[0] = {script!r}; from {module} import {fn}; sys.exit({fn}())"
@@ -108,9 +135,11 @@ def run_probe(name: str, script: str, args: list[str], root: Path) -> dict:
     p = subprocess.run([sys.executable, "-c", code, *args], cwd=d, env=env, capture_output=True, text=True)
     seconds = time.perf_counter() - t0
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    row = {"probe": name, "command": f"{script} {' '.join(a.replace(str(d) + '/', '') for a in args[:4])}",
+    shown = [a if len(a) <= 80 else a[:60] + "...]" for a in args[:4]]
+    row = {"probe": name, "command": f"{script} {' '.join(a.replace(str(d) + '/', '') for a in shown)}",
            "exit": p.returncode, "stderr_lines": len(lines), "traceback": "Traceback" in p.stderr,
-           "first_line": (lines[0] if lines else "").replace(str(d) + "/", ""),
+           "first_line": _short((lines[0] if lines else "").replace(str(d) + "/", "")),
+           "line_chars": max((len(ln) for ln in lines), default=0),
            "dataset_built": (d / "datasets").exists() and any((d / "datasets").iterdir()),
            "seconds": round(seconds, 1)}
     if p.stdout.strip().startswith("{"):
@@ -142,10 +171,11 @@ def main() -> None:
     out = ["# Bad input probes (`benchmarks/probes_bad_input.py`)", "",
            f"{platform.node()}, {os.cpu_count()} cores, 1-minute load average {load:.1f} at the end, "
            f"{time.strftime('%Y-%m-%d')}; `{' '.join(['benchmarks/probes_bad_input.py'] + sys.argv[1:])}`", "",
-           "| probe | command | exit | stderr lines | traceback | dataset built | time [s] | first line on stderr |",
-           "|---|---|---|---|---|---|---|---|"]
+           "| probe | command | exit | stderr lines | longest line [chars] | traceback | dataset built | time [s] | "
+           "first line on stderr |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['probe']} | `{r['command']}` | {r['exit']} | {r['stderr_lines']} | "
+        out.append(f"| {r['probe']} | `{r['command']}` | {r['exit']} | {r['stderr_lines']} | {r['line_chars']} | "
                    f"{'yes' if r['traceback'] else 'no'} | {'yes' if r['dataset_built'] else 'no'} | {r['seconds']} | "
                    f"`{r['first_line'].replace('|', '/')}` |")
     (REPO / "benchmarks" / "RESULTS_bad_input.md").write_text("\n".join(out) + "\n")
