@@ -80,7 +80,7 @@ def compose(case: str, n_samples: int, variation: float, cache_dir: str, extra: 
     from hydra import compose as _compose, initialize_config_dir
     from acopfbench.app.schema import register
     register()
-    ov = [f"case={case}", f"data.n_samples={n_samples}", f"data.variation={variation}",
+    ov = [f"case={case}", f"data.n_samples={n_samples}", f"data.sampler.variation={variation}",
           f"data.cache_dir={cache_dir}", *BASE_OVERRIDES, *extra]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         return _compose("config", overrides=ov)

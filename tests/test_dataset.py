@@ -1001,7 +1001,7 @@ def test_every_sample_infeasible(built, cache_copy, monkeypatch):
         build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
     msg = str(exc.value)
     assert f"all {N} samples failed" in msg and f"Maximum_Iterations_Exceeded: {N}" in msg
-    assert "data.variation=0.01" in msg
+    assert "data.sampler.variation=0.01" in msg
 
 
 def test_training_set_without_any_global_is_a_dataset_error(built, no_global):

@@ -42,6 +42,7 @@ def test_command_exports_a_checked_folder_without_machine_paths(export22, tmp_pa
                 f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     assert f'"key": "{export22.ds.meta["key"]}"' in p.stdout
+    assert f'"sha256sums_sha256": "{hashlib.sha256((out / "SHA256SUMS").read_bytes()).hexdigest()}"' in p.stdout
     listed = [ln.split("  ", 1)[1] for ln in (out / "SHA256SUMS").read_text().splitlines()]
     assert listed == [f for f in _files(out) if f != "SHA256SUMS"]
     if shutil.which("sha256sum"):
@@ -82,7 +83,7 @@ def test_an_existing_folder_that_is_no_export_is_refused(export22, tmp_path):
     from acopfbench.data.export import export_dataset
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
-    with pytest.raises(InputError, match="not an earlier export"):
+    with pytest.raises(InputError, match=r"not part of an earlier export \(notes.txt\): they would be lost"):
         export_dataset(export22.ds, export22.net, tmp_path / "mine")
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
 

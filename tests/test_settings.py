@@ -52,7 +52,8 @@ def refusal(*overrides) -> str:
     ("method.variant=foo", "method.variant='foo': expected one of faithful, box, diffbound, adaptive"),
     ("method.output_map=bounds", "method.output_map='bounds': not a setting of method=lagrangian (its settings: variant)"),
     ("method.name=lagrangain", "method.name='lagrangain': unknown method; valid: "),
-    ("data.variation=1.5", "data.variation=1.5: expected a finite number in [0, 1)"),
+    ("data.sampler.variation=1.5", "data.sampler.variation=1.5: expected a number < 1"),
+    ("data.random_starts=-1", "data.random_starts=-1: expected an integer >= 0"),
     ("data.local_choice=best", "data.local_choice='best': expected one of worst, random"),
     ("data.lagrangian_variants=[faithful,boxx]", "data.lagrangian_variants='boxx': expected one of faithful, box"),
     ("data.lagrangian_solve=joint", "data.lagrangian_solve='joint': expected one of None, flat, continuation"),
@@ -71,6 +72,25 @@ def refusal(*overrides) -> str:
 def test_bad_setting_refused_naming_key_and_value(override, start):
     msg = refusal(override)
     assert msg.startswith(start), msg
+
+
+def test_a_sampler_setting_is_checked_by_its_class():
+    assert refusal("data/sampler=glocal", "data.sampler.l=1.3", "data.sampler.u=1.2").startswith(
+        "data.sampler.l=1.3 is above data.sampler.u=1.2")
+    assert refusal("data/sampler=glocal", "+data.sampler.sigmaa=0.1").startswith(
+        "data.sampler.sigmaa: not a parameter of the glocal sampler (did you mean sigma?)")
+    check_run_config(compose_cfg("data/sampler=per_load_uniform", "data.sampler.q=own"))  # a good one passes
+
+
+def test_the_old_variation_key_names_the_new_one():
+    """``data.variation`` moved to ``data.sampler.variation``: Hydra's refusal of the old key becomes
+    one line naming the new key (the line the command prints)."""
+    from acopfbench.app.cli import override_error_line
+    from acopfbench.app.schema import RunConfig
+    with pytest.raises(Exception) as ei:
+        compose_cfg("data.variation=0.02")
+    line = override_error_line(ei.value, RunConfig)
+    assert line.startswith("data.variation is now data.sampler.variation") and "\n" not in line
 
 
 def test_gpu_device_on_a_cpu_only_torch_is_refused():

@@ -92,6 +92,9 @@ def override_error_line(exc: BaseException, schema=None) -> str:
     m = re.match(r"Could not override '([^']+)'", str(exc))
     key = m.group(1) if m else getattr(cause, "full_key", None)
     if isinstance(cause, (ConfigKeyError, ConfigAttributeError)) and key and "not in" in str(cause):
+        from acopfbench.app.settings import renamed_line
+        if renamed_line(key.lstrip("+~")):
+            return renamed_line(key.lstrip("+~"))
         near = ""
         if schema is not None:
             from acopfbench.app.settings import schema_keys

@@ -7,8 +7,11 @@ overrides find the same cached dataset (building it where absent); the fixed spl
 (``seed``, ``data.test_frac``, ``model.val_frac``).  Writes the folder of
 :mod:`acopfbench.data.export` (data card, Croissant, SHA256SUMS, the network file, Parquet per table
 and split, check_labels.py) and prints a JSON summary: folder, key, rows per table and split, file
-count and bytes, time.  Bad input (any :class:`~acopfbench.core.errors.InputError`) exits with
-status 2 and one line ``error: ...`` on stderr.
+count and bytes, time, and ``sha256sums_sha256``, the SHA-256 of the folder's ``SHA256SUMS``: pin it
+with ``data.source_sha256=<digest>`` beside ``data.source=<folder>`` (the import then refuses any
+other folder).  An ``export.dir`` that holds anything but an earlier export is refused.  Bad input
+(any :class:`~acopfbench.core.errors.InputError`) exits with status 2 and one line ``error: ...`` on
+stderr.
 """
 
 from __future__ import annotations
@@ -50,7 +53,9 @@ def _export(cfg, net) -> int:
 
     from acopfbench.bench.run_data import get_dataset
     from acopfbench.core.errors import ConfigError
-    from acopfbench.data.export import ExportSettings, export_dataset
+    from pathlib import Path
+
+    from acopfbench.data.export import ExportSettings, check_export_dir, export_dataset
     if not cfg.export.dir:
         raise ConfigError("export.dir is not set: give the folder to write, e.g. export.dir=exports/case22")
     if cfg.data.get("source"):
@@ -59,12 +64,14 @@ def _export(cfg, net) -> int:
     settings = ExportSettings(seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
                               val_frac=float(cfg.model.val_frac), license=str(cfg.export.license),
                               version=str(cfg.export.version), rows_per_file=int(cfg.export.rows_per_file))
+    check_export_dir(Path(str(cfg.export.dir)))  # refused before a dataset is built for it
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     t0 = time.perf_counter()
     info = export_dataset(ds, net, cfg.export.dir, settings, exporting_software())
     out = {"dir": str(cfg.export.dir), "case": net.name, "key": spec.key(), "dataset_build_time_s": ds.build_time_s,
            "export_time_s": time.perf_counter() - t0, "files": len(info["files"]),
-           "bytes": sum(f["bytes"] for f in info["files"].values()), "rows": info["counts"]}
+           "bytes": sum(f["bytes"] for f in info["files"].values()), "rows": info["counts"],
+           "sha256sums_sha256": info["sha256sums_sha256"]}
     print(json.dumps(out, indent=2))
     return 0
 

@@ -45,6 +45,14 @@ def _check_grid_run(cfg: DictConfig, task_overrides: list[str], multirun: bool) 
                           f"jobs by giving its {', '.join(missing)} (e.g. {' '.join(_first_point(cfg))})")
 
 
+def _adopt_source(cfg: DictConfig, task_overrides: list[str]) -> None:
+    """With ``data.source``: the run's ``case``, ``modify`` and data settings are the folder's, those
+    given on the command line refused where they disagree (:func:`acopfbench.bench.run_data.adopt_source`)."""
+    if cfg.data.get("source") or cfg.data.get("source_sha256"):
+        from acopfbench.bench.run_data import adopt_source
+        adopt_source(cfg, [o.split("=", 1)[0] for o in task_overrides])
+
+
 def _first_point(cfg) -> list[str]:
     from acopfbench.tracking.grid_sweeper import point_overrides
     return point_overrides(dict(cfg.grid[0]))
@@ -69,6 +77,7 @@ def main(cfg: DictConfig):
     def check() -> None:  # every key and value, before the network is read or a dataset built
         check_run_config(cfg)
         _check_grid_run(cfg, list(hc.overrides.task), multirun)
+        _adopt_source(cfg, list(hc.overrides.task))
 
     if not multirun:  # a single run: refused before MLflow, torch or the network is loaded
         try:
@@ -76,6 +85,11 @@ def main(cfg: DictConfig):
         except InputError as exc:
             print(f"acopfbench: error: {one_line(exc)}", file=sys.stderr)
             raise SystemExit(EXIT_INPUT_ERROR) from None  # Hydra adds nothing to a SystemExit
+    else:  # the job's name and params come from the folder; a refusal is raised again by check() in the run
+        try:
+            _adopt_source(cfg, list(hc.overrides.task))
+        except InputError:
+            pass
     from acopfbench.bench.experiment import run_job
     from acopfbench.bench.tracked_job import tracked_run
     try:

@@ -39,6 +39,9 @@ class MethodConfig:
     rho_growth: Optional[float] = None  # label_free: penalty growth after a round without progress
     epochs: Optional[int] = None  # label_free: training epochs over all rounds (None: model.max_epochs)
     batch_size: Optional[int] = None  # label_free: mini-batch (None: model.batch_size)
+    # any method: the most seconds its fit and predict may take together (None: no limit); past it
+    # the run fails (acopfbench/bench/contract.py, TimeLimit)
+    timeout_s: Optional[float] = None
     # a plugin's own parameters (docs/METHOD_CONTRACT.md): its config's ``params:`` mapping,
     # checked against the class's ``param_defaults`` where it declares them
     params: dict[str, Any] = field(default_factory=dict)
@@ -55,7 +58,11 @@ DiscoveryConfig = DiscoverySettings
 @dataclass
 class DataConfig:
     n_samples: Optional[int] = None  # None: the case's default (case_defaults)
-    variation: Optional[float] = None  # None: the case's default
+    # the load sampler (conf/data/sampler/, acopfbench/data/samplers.py): its name and parameters,
+    # checked by the sampler's class; uniform_per_bus's variation None: the case's default
+    sampler: dict[str, Any] = field(default_factory=dict)  # filled by the data/sampler group (uniform_per_bus)
+    # None: continuation labelling (uniform_per_bus) or 2 random starts (the wide samplers); k: every start, k random
+    random_starts: Optional[int] = None
     seed: int = 0
     test_frac: float = 0.1
     local_choice: str = "worst"
@@ -65,6 +72,7 @@ class DataConfig:
     shard_size: int = 100
     cache_dir: Optional[str] = None  # None: runs/datasets (or $ACOPFBENCH_CACHE)
     source: Optional[str] = None  # an exported dataset folder (acopfbench-export) to run on instead of the cache
+    source_sha256: Optional[str] = None  # the SHA-256 of that folder's SHA256SUMS (acopfbench-export prints it): pins it
     discovery: DiscoveryConfig = field(default_factory=DiscoveryConfig)
 
 

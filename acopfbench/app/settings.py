@@ -21,7 +21,19 @@ from acopfbench.core.checks import nearest
 from acopfbench.core.errors import ConfigError
 
 #: Config paths whose keys no schema fixes (see the module docstring).
-FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra")
+FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra", "data.sampler")
+
+#: Settings that moved: the old key -> the new one (an old key is refused naming the new).
+RENAMED = {"data.variation": "data.sampler.variation"}
+
+
+def renamed_line(key: str) -> str | None:
+    """The one-line refusal of a key that moved (:data:`RENAMED`), else None."""
+    new = RENAMED.get(key)
+    if new is None:
+        return None
+    return (f"{key} is now {new} (the load samplers, conf/data/sampler/: data/sampler=uniform_per_bus "
+            f"{new}=..., or data/sampler=glocal|per_load_uniform|profile)")
 
 
 @functools.lru_cache(maxsize=None)
@@ -72,6 +84,8 @@ def check_known_keys(cfg, schema) -> None:
     if not bad:
         return
     key = bad[0]
+    if renamed_line(key):
+        raise ConfigError(renamed_line(key))
     value = OmegaConf.select(cfg, key)
     hit = nearest(key, schema_keys(schema))
     near = f"; did you mean {hit}?" if hit else ""

@@ -2,17 +2,30 @@
 (the ``data`` group, else the network's ``case_defaults``), its :class:`DatasetSpec`, and the
 dataset built or read from the cache, or read from an exported folder (``data.source``).  No torch
 here, so the dataset tools (``build_data``, ``export``) start without it.
+
+With ``data.source`` the folder decides the network, its modifications and the dataset's settings
+(:func:`adopt_source`): a ``case``, ``modify`` or ``data.*`` setting the user gave that disagrees
+with the folder is refused (:class:`ConfigError`); those not given take the folder's values, so
+that the run's name, its ``config.yaml`` and its MLflow params name the folder's network and
+dataset.  ``data.source_sha256`` pins the folder (the SHA-256 of its ``SHA256SUMS``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
+import re
+from pathlib import Path
 
-from acopfbench.bench.settings import check_run_settings
+from acopfbench.bench.settings import check_run_settings, data_sampler
+from acopfbench.data.samplers import UniformPerBus, resolve
+from acopfbench.core.errors import ConfigError, DatasetError, InputError
+from acopfbench.data.checks import certificate_choice
 from acopfbench.data.dataset import DatasetSpec, build_dataset
 from acopfbench.discovery.search import DiscoverySettings
 from acopfbench.grid.cases import load_case
-from acopfbench.grid.modify import apply_modifications
+from acopfbench.grid.modify import apply_modifications, normalise
 
 log = logging.getLogger(__name__)
 
@@ -23,10 +36,25 @@ def case_settings(cfg, net) -> dict:
     ``conf/config.yaml``)."""
     defaults = cfg.case_defaults.get(net.modified_from or net.name) or cfg.other_case_defaults
     n = cfg.data.n_samples if cfg.data.n_samples is not None else defaults.n_samples
-    var = cfg.data.variation if cfg.data.variation is not None else defaults.variation
     solve = cfg.data.get("lagrangian_solve")
     solve = solve if solve is not None else defaults.get("lagrangian_solve", "flat")
-    return {"n_samples": int(n), "variation": float(var), "lagrangian_solve": str(solve)}
+    sampler = data_sampler(cfg.data, variation=float(defaults.variation))
+    return {"n_samples": int(n), "sampler": sampler, "lagrangian_solve": str(solve),
+            "variation": getattr(sampler, "variation", None)}
+
+
+#: Random starts per sample of a wide sampler's dataset where ``data.random_starts`` is null
+#: (README "Load samplers"; the paper's sampler keeps the continuation labelling).
+WIDE_RANDOM_STARTS = 2
+
+
+def random_starts(cfg, sampler) -> int | None:
+    """``data.random_starts``; where null, None (continuation only) for the paper's sampler and
+    :data:`WIDE_RANDOM_STARTS` for the others, whose loads move far enough for optima to appear."""
+    k = cfg.data.get("random_starts")
+    if k is not None:
+        return int(k)
+    return None if isinstance(sampler, UniformPerBus) else WIDE_RANDOM_STARTS
 
 
 def dataset_spec(cfg, net) -> DatasetSpec:
@@ -37,20 +65,172 @@ def dataset_spec(cfg, net) -> DatasetSpec:
     mv = cfg.method.get("variant")
     if mv and cfg.method.name in ("lagrangian", "lagrangian_relabel") and mv not in variants:
         variants.append(mv)  # the targets this method trains on (cached per variant, computed on demand)
-    return DatasetSpec(net=net, n_samples=s["n_samples"], variation=s["variation"], seed=int(cfg.data.seed),
+    sampler, solved = resolve(s["sampler"], net)
+    if solved:
+        log.info("data.sampler.u=max_feasible: u* = %.6g for %s (%d ACOPF trials)", solved["u_star"], net.name,
+                 len(solved["trials"]))
+    return DatasetSpec(net=net, n_samples=s["n_samples"], sampler=sampler, seed=int(cfg.data.seed),
                        lagrangian_variants=tuple(variants), certificate=cfg.data.certificate,
                        discovery=disc, shard_size=int(cfg.data.shard_size),
-                       lagrangian_solve=s["lagrangian_solve"])
+                       lagrangian_solve=s["lagrangian_solve"], random_starts=random_starts(cfg, sampler))
+
+
+#: ``data.*`` settings whose default (null) means "the case's default": set whenever not null.
+NULL_DEFAULT = ("data.n_samples", "data.lagrangian_solve", "data.random_starts")
+
+
+def source_pin(cfg) -> str | None:
+    """``data.source_sha256`` (64 hex digits, lower case) or None; :class:`ConfigError` for any
+    other value, or for a pin without ``data.source``."""
+    pin = cfg.data.get("source_sha256")
+    if pin is None or pin == "":
+        return None
+    if not cfg.data.get("source"):
+        raise ConfigError(f"data.source_sha256={pin}: pins an exported folder's SHA256SUMS; give the folder "
+                          f"too (data.source=<folder>)")
+    if not re.fullmatch(r"[0-9a-fA-F]{64}", str(pin)):
+        raise ConfigError(f"data.source_sha256={pin!r}: expected the 64 hex digits acopfbench-export printed as "
+                          f"sha256sums_sha256 (quote it if it has no letter)")
+    return str(pin).lower()
+
+
+def _source_folder(cfg):
+    from acopfbench.data.folder import ExportedFolder
+    source = str(cfg.data.source)
+    path = Path(source)
+    if not path.is_dir():
+        raise ConfigError(f"data.source={source}: {'not a folder' if path.exists() else 'no such folder'}; give "
+                          f"the folder acopfbench-export wrote (export.dir)")
+    return ExportedFolder(path)
+
+
+def _folder_settings(info: dict) -> dict:
+    """The ``data.*`` values of the folder's dataset (its ``dataset.json``)."""
+    content = info.get("content") or {}
+    sampler = content.get("sampler") or {}
+    solves = {(v or {}).get("solve", {}).get("kind", "flat") for v in (info.get("variants") or {}).values()}
+    out = {"data.n_samples": int(info["n_samples"]), "data.sampler": folder_sampler(sampler),
+           "data.seed": int(sampler["seed"]), "data.certificate": content.get("certificate"),
+           "data.random_starts": (content.get("label_starts") or {}).get("random"),
+           "data.shard_size": int(content["shard_size"]),
+           "data.discovery": dataclasses.asdict(DiscoverySettings.from_dict(content.get("discovery") or {}))}
+    if len(solves) == 1:
+        out["data.lagrangian_solve"] = solves.pop()
+    return out
+
+
+def folder_sampler(content: dict) -> dict:
+    """The ``data.sampler`` setting of a folder's recorded sampler content (a profile's series is the
+    folder's ``load_profile.csv``, its ``file`` set where the folder is read)."""
+    out = {"name": content["kind"], **{k: v for k, v in content.items() if k not in ("kind", "seed", "profile_sha256")}}
+    return out
+
+
+def _sampler_value(cfg, folder_value: dict) -> dict:
+    """The run's ``data.sampler`` as :func:`folder_sampler` writes it (a null variation of the
+    paper's sampler taken as the folder's, the profile's file left out: its values are compared)."""
+    from omegaconf import OmegaConf
+    d = OmegaConf.to_container(cfg.data.sampler, resolve=True)
+    if d.get("name", "uniform_per_bus") == "uniform_per_bus" and d.get("variation") is None:
+        d["variation"] = folder_value.get("variation")
+    sampler = data_sampler(OmegaConf.create({"sampler": d}))
+    return folder_sampler(sampler.content(0))
+
+
+def _run_value(cfg, key: str, folder_value=None):
+    from omegaconf import OmegaConf
+    if key == "data.sampler":
+        return _sampler_value(cfg, folder_value)
+    value = OmegaConf.select(cfg, key)
+    if key == "data.discovery":
+        return dataclasses.asdict(DiscoverySettings.from_dict(dict(value)))
+    if key == "data.certificate":
+        return certificate_choice(value)
+    return value
+
+
+def check_source(cfg, given=()):
+    """With ``data.source``: the folder (:class:`~acopfbench.data.folder.ExportedFolder`, its
+    ``dataset.json`` read, nothing verified yet) and the data settings of its dataset, after
+    refusing (:class:`ConfigError`, one line) a ``case``/``modify`` that is not the folder's network
+    or a ``data.*`` setting that is not its dataset's: each counts as set when ``given`` (the command
+    line's keys) names it, or, for ``modify`` and the keys of :data:`NULL_DEFAULT`, when it is not
+    empty.  Checks ``data.source_sha256`` too.  Without ``data.source``: None (a pin alone is refused)."""
+    if not cfg.data.get("source"):
+        source_pin(cfg)  # a pin alone: refused
+        return None
+    folder = _source_folder(cfg)
+    info, source, name = folder.info, cfg.data.source, folder.info["case"]
+    pin = source_pin(cfg)
+    if pin is not None:  # the one file read before every other is hashed: its own digest, first
+        folder.check_pin(pin, key="data.source_sha256")
+    given = {str(k).split("=", 1)[0].lstrip("+~") for k in given}
+    case_given, mods = "case" in given, normalise(cfg.get("modify"))
+    if case_given or mods:
+        net = apply_modifications(load_case(cfg.case), mods)
+        if net.fingerprint() != (info.get("network") or {}).get("fingerprint"):
+            what = " ".join([*([f"case={cfg.case}"] if case_given else []), *([f"modify={mods}"] if mods else [])])
+            fix = "drop case= and modify=" if case_given and mods else (
+                f"drop case= or set case={name}" if case_given else "drop modify=")
+            raise ConfigError(f"{what}: the exported folder {source} holds network {name} (its modifications "
+                              f"applied), not {net.name}; with data.source the network is the folder's: {fix}")
+    try:
+        folder_values = _folder_settings(info)
+    except (KeyError, TypeError, ValueError, AttributeError, InputError):
+        raise DatasetError(f"{folder.root}/dataset.json: no complete record of the dataset's settings (n_samples, "
+                           f"content.sampler, content.shard_size, content.discovery)") from None
+    given = {g.replace("/", ".") for g in given}  # data/sampler=glocal selects data.sampler
+    for key, want in folder_values.items():
+        is_set = key in given or any(g.startswith(key + ".") for g in given)
+        if key == "data.sampler" and want.get("name") == "profile":
+            want = {k: v for k, v in want.items() if k != "file"}
+        have = _run_value(cfg, key, want) if is_set or key != "data.sampler" else None
+        is_set = is_set or (key in NULL_DEFAULT and have is not None)
+        if is_set and have != want:
+            shown = (f"{key}={have}", f"{key}={want}") if key != "data.discovery" else \
+                ("data.discovery.*", "other discovery settings")
+            raise ConfigError(f"{shown[0]}: the exported folder {source} was built with {shown[1]}; with data.source "
+                              f"the dataset is the folder's: drop {key}=")
+    return folder, folder_values
+
+
+def adopt_source(cfg, given=()) -> None:
+    """With ``data.source``: :func:`check_source`, then ``case`` (where not given), ``modify`` and
+    the data settings set to the folder's, so that the run's name, ``config.yaml`` and MLflow params
+    are the folder's network and dataset."""
+    from omegaconf import OmegaConf, open_dict, read_write
+    found = check_source(cfg, given)
+    if found is None:
+        return
+    folder, folder_values = found
+    given = {str(k).split("=", 1)[0].lstrip("+~") for k in given}
+    with read_write(cfg), open_dict(cfg):
+        if "case" not in given:
+            cfg.case = str(folder.info["case"])
+            cfg.modify = []
+        for key, want in folder_values.items():
+            if key == "data.sampler":  # the folder's sampler, whole (a profile reads the folder's series)
+                cfg.data.sampler = {**want, **({"file": str(folder.root / "load_profile.csv")}
+                                               if want.get("name") == "profile" else {})}
+            elif isinstance(want, dict):  # a structured group (data.discovery): key by key
+                for k, v in want.items():
+                    OmegaConf.select(cfg, key)[k] = v
+            else:
+                node, leaf = key.rsplit(".", 1)
+                OmegaConf.select(cfg, node)[leaf] = want
 
 
 def run_network(cfg):
     """The run's network: the exported folder's network file with ``data.source`` (the case it
-    was solved on), else ``case`` with the modifications ``modify`` applied."""
+    was solved on; read after the folder is verified, and refused where ``case``/``modify`` or the
+    data settings say otherwise, :func:`adopt_source`), else ``case`` with the modifications
+    ``modify`` applied."""
     source = cfg.data.get("source")
     if source:
-        from acopfbench.data.folder import ExportedFolder
         from acopfbench.data.imported import read_network
-        return read_network(ExportedFolder(source))
+        folder, _ = check_source(cfg)
+        return read_network(folder, sha256=source_pin(cfg))
+    source_pin(cfg)
     return apply_modifications(load_case(cfg.case), cfg.get("modify"))
 
 
@@ -61,13 +241,14 @@ def get_dataset(cfg, net, progress=None):
     spec = dataset_spec(cfg, net)
     if cfg.data.get("source"):
         from acopfbench.data.imported import read_exported
-        ds = read_exported(cfg.data.source, variants=spec.lagrangian_variants, net=net)
+        ds = read_exported(cfg.data.source, variants=spec.lagrangian_variants, net=net, sha256=source_pin(cfg))
         log.info("dataset %s: %d samples read from the exported folder %s (key %s) in %.1f s", net.name,
                  len(ds.samples), cfg.data.source, ds.meta["key"], ds.build_time_s)
         return spec, ds
     cache = cfg.data.cache_dir or None
-    log.info("dataset %s: key %s, %d samples, variation %g: building or reading from the cache %s", net.name,
-             spec.key(), spec.n_samples, spec.variation, cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
+    log.info("dataset %s: key %s, %d samples, sampler %s: building or reading from the cache %s", net.name,
+             spec.key(), spec.n_samples, json.dumps(spec.load_sampler.content(spec.seed)),
+             cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
     ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
                        scheduler_address=cfg.parallel.scheduler_address or None, progress=progress,
                        need_local=float(cfg.get("local_frac", 0.0)) > 0)

@@ -45,13 +45,28 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
                 f"data.n_samples >= {need}")
 
 
+def data_sampler(data, variation: float | None = None):
+    """The checked load sampler of ``data.sampler`` (:func:`acopfbench.data.samplers.make_sampler`),
+    ``uniform_per_bus``'s null variation as ``variation`` (the case's default; its class default when
+    None, for checking before the case is known)."""
+    from omegaconf import OmegaConf
+
+    from acopfbench.data.samplers import make_sampler
+    d = OmegaConf.to_container(data.sampler, resolve=True) if OmegaConf.is_config(data.sampler) else dict(data.sampler)
+    if d.get("name", "uniform_per_bus") == "uniform_per_bus" and d.get("variation") is None and variation is not None:
+        d["variation"] = variation
+    return make_sampler(d)
+
+
 def check_data_settings(data) -> float:
-    """The ``data`` group: ``n_samples`` (None or >= 1), ``variation`` (None or in [0, 1)),
+    """The ``data`` group: ``n_samples`` (None or >= 1), the load sampler (its class's checks),
+    ``random_starts`` (None or >= 0),
     ``seed`` >= 0, ``test_frac`` in (0, 1), ``local_choice``, the Lagrangian variants, the
     certificate, ``lagrangian_solve``, ``shard_size`` >= 1 and ``discovery``; returns ``test_frac``."""
     from acopfbench.opf.lagrangian import VARIANTS
     checks.integer("data.n_samples", data.n_samples, none_ok=True)  # its lower bound: check_run_settings
-    checks.number("data.variation", data.variation, lo=0, hi=1, hi_open=True, none_ok=True)
+    data_sampler(data)
+    checks.integer("data.random_starts", data.get("random_starts"), lo=0, none_ok=True)
     checks.integer("data.seed", data.seed, lo=0)
     tf = check_test_frac(data.test_frac)
     checks.choice("data.local_choice", data.local_choice, ("worst", "random"))

@@ -40,11 +40,23 @@ class ReportError(InputError):
     the message says what was looked for and which command makes the runs."""
 
 
+class TrackingStoreError(InputError):
+    """An MLflow tracking store that cannot be used as asked: a sqlite path that is a folder, a file
+    that is not MLflow's store (empty where it must be read, not sqlite, another program's
+    database), a damaged or truncated store, a tracking server that does not answer; the message
+    names the store and what is wrong."""
+
+
 class MethodError(InputError):
-    """A method's own code failed (raised in ``fit``, ``predict`` or its final step) or broke the
+    """A method's own code failed (raised in ``fit``, ``predict`` or its final step, called
+    ``sys.exit`` or raised ``KeyboardInterrupt`` without a signal, ran past ``method.timeout_s``) or broke the
     method contract (``docs/METHOD_CONTRACT.md``: a prediction of the wrong shape, NaN in a start,
     IPOPT called on a test load); the message names the method and, for a plugin, its package."""
 
 
 class MethodContractError(MethodError):
     """A method's output that breaks the method contract (checked by the harness)."""
+
+
+class MethodTimeoutError(MethodError):
+    """A method whose ``fit`` and ``predict`` together ran past ``method.timeout_s``."""

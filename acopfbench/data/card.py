@@ -61,16 +61,42 @@ def _json(obj) -> str:
     return "`" + json.dumps(obj, sort_keys=True) + "`"
 
 
+def sampler_sentence(content: dict) -> str:
+    """The card's sentence of a recorded sampler content (:meth:`acopfbench.data.samplers.Sampler.sentence`)."""
+    from acopfbench.data.samplers import SAMPLERS
+    cls = SAMPLERS.get(content.get("kind"))
+    if cls is None:
+        return _json(content)
+    fields = {k: v for k, v in content.items() if k not in ("kind", "seed", "profile_sha256")}
+    try:
+        import dataclasses
+        obj = cls.__new__(cls)
+        for f in dataclasses.fields(cls):
+            object.__setattr__(obj, f.name, fields.get(f.name, f.default))
+        if content.get("kind") == "profile":
+            object.__setattr__(obj, "file", "load_profile.csv")
+        return obj.sentence()
+    except (TypeError, ValueError, KeyError):
+        return _json(content)
+
+
 def intro(info: dict) -> str:
     c = info["content"]
     n_opt = len(info["discovery"].get("branches", []))
-    v = c["sampler"]["variation"]
+    smp = c["sampler"]
+    loads = (f"per-bus factor U(1 - {smp['variation']}, 1 + {smp['variation']})" if smp["kind"] == "uniform_per_bus"
+             else f"sampler `{smp['kind']}`: {sampler_sentence(smp)}")
+    starts = c.get("label_starts")
+    each = (f"each of the {n_opt} local optima found at nominal load (a *branch*) is\ncontinued to that load by IPOPT"
+            if not starts else
+            f"IPOPT starts from each of the {n_opt} local optima found at nominal load (continued to that load), from "
+            f"the flat start and from {starts['random']} random starts, equal optima merged (a sample's `n_optima`; its "
+            f"`status` ok, infeasible where the relaxation proves the load has no solution, or failed)")
     return f"""# {info['pretty_name']}
 
 Labelled AC optimal power flow (ACOPF) solutions of the network `{info['network']['file']}` at
-{info['counts']['samples_total']} sampled loads (per-bus factor U(1 - {v}, 1 + {v})),
-made by [acopfbench](#citation). For every load, each of the {n_opt} local optima found at nominal load (a *branch*) is
-continued to that load by IPOPT; the cheapest successful solution is the **global** label, the others are **local**
+{info['counts']['samples_total']} sampled loads ({loads}),
+made by [acopfbench](#citation). For every load, {each}; the cheapest successful solution is the **global** label, the others are **local**
 labels, each proved suboptimal, and the global label carries a lower bound from a convex relaxation
 (`{c['certificate']}`), so that its optimality gap is certified. Every solve is kept with its status, IPOPT status,
 iterations and time (failed and merged ones too), with the full primal point and every multiplier (`lam_p` gives

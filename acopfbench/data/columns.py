@@ -26,7 +26,7 @@ from pathlib import Path
 import pyarrow as pa
 
 #: Version of the exported layout and schema (semantic versioning; the card's changelog).
-FORMAT_VERSION = "1.0.0"
+FORMAT_VERSION = "1.1.0"  # 1.1.0: samples.status, samples.n_optima; load_profile.csv for a profile sampler
 
 TABLES = ("samples", "solutions", "branches")
 

@@ -148,7 +148,7 @@ class LabelledDataset:
         raise DatasetError(
             f"{content.get('case', '?')}: all {len(smp)} samples failed: none has a solution of the nominal global "
             f"branch (branch 0 outcomes: {counts}), so no training or test set can be formed"
-            f"{f'; the load variation data.variation={var} may be too wide for this network' if var else ''}"
+            f"{f'; the load variation data.sampler.variation={var} may be too wide for this network' if var else ''}"
             f" (dataset {self.path or '?'})")
 
 
@@ -194,7 +194,13 @@ def repair_command(spec: DatasetSpec, cache_dir: Path) -> str:
     from acopfbench.grid.cases import valid_names
     default = DatasetSpec(spec.net)
     parts = [f"case={spec.net.name if spec.net.name in valid_names() else spec.net.source}",
-             f"data.n_samples={spec.n_samples}", f"data.variation={spec.variation}"]
+             f"data.n_samples={spec.n_samples}"]
+    smp = spec.load_sampler
+    parts += [f"data/sampler={smp.name}"] if smp.name != "uniform_per_bus" else []
+    parts += [f"data.sampler.{k}={json.dumps(v).replace(' ', '') if not isinstance(v, str) else v}"
+              for k, v in smp.params().items() if v is not None]
+    if spec.random_starts is not None:
+        parts.append(f"data.random_starts={spec.random_starts}")
     if spec.seed != default.seed:
         parts.append(f"data.seed={spec.seed}")
     if spec.shard_size != default.shard_size:
@@ -358,8 +364,11 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
         log.warning("%s fails verification (%s): not used, rebuilding it", path, why)
     if not state.meta_ok:
         from acopfbench.core.versions import dataset_software
+        from acopfbench.data.samplers import profile_csv
+        series = profile_csv(spec.load_sampler)  # a profile's values (its digest is in the key), for the export
         store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                                       "software": dataset_software()})  # not in the key: provenance only
+                                       "software": dataset_software(),  # not in the key: provenance only
+                                       **({"load_profile_csv": series.decode()} if series else {})})
     branches = _branches(spec, store, state.branches_ok, progress, need_local)
     log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(state.todo), n_shards, root)
     if state.todo:

@@ -13,8 +13,17 @@
 Splits ``train``, ``validation``, ``test``, ``no_global`` (:mod:`acopfbench.data.export_tables`);
 schema :mod:`acopfbench.data.columns`.  The same cache gives the same bytes: no timestamp of the
 export is written (the creation date is the labels' build), no path of the machine, rows and keys
-in a fixed order.  The folder is written beside ``dir`` and moved into place; an existing ``dir``
-is replaced only when it is an earlier export (it holds ``SHA256SUMS``) or empty.
+in a fixed order.  The folder is written beside ``dir`` and moved into place.  An existing ``dir``
+is replaced only when it is empty or provably an earlier export: its ``dataset.json`` of format
+``acopfbench-export`` and every file in it listed in its ``SHA256SUMS`` with those bytes (nothing a
+user added or changed there); anything else is refused with :class:`ConfigError` naming the files
+that would be lost, and only the earlier export's own files are removed.
+
+``dataset.json`` records each data file (Parquet, the network, ``check_labels.py``) with its SHA-256,
+size and rows (``data_files``), ``croissant.json`` the Parquet files' SHA-256, ``SHA256SUMS`` every
+file; :meth:`acopfbench.data.folder.ExportedFolder.verify` and ``check_labels.py`` hold the three
+together.  The SHA-256 of ``SHA256SUMS`` itself (:func:`export_dataset`'s ``sha256sums_sha256``) is
+the digest to pin (``data.source_sha256``) when the folder is passed on.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import json
 import os
 import shutil
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -187,9 +197,13 @@ def build_files(ds, net, settings: ExportSettings, software: dict) -> tuple[dict
     net_name, net_bytes, net_rec = network_file(net)
     files[net_name] = net_bytes
     files["check_labels.py"] = (Path(checks.__file__).read_text(encoding="utf-8") + checks.SCRIPT_FOOTER).encode()
+    if ds.meta.get("load_profile_csv"):  # the profile sampler's series: the loads can be drawn again from it
+        files["load_profile.csv"] = str(ds.meta["load_profile_csv"]).encode()
     info = _record(ds, net, settings, software, dims, net_rec, discovery, tables)
     info["files_per_split"] = {t: {p.split("/")[1].split("-")[0]: int(p.rsplit("-of-", 1)[1][:5])
                                    for p in files if p.startswith(f"{t}/")} for t in TABLES}
+    # every file so far (dataset.json cannot hold its own digest; croissant.json and the card hold it)
+    info["data_files"] = {p: _meta(b, rows.get(p)) for p, b in sorted(files.items())}
     files["dataset.json"] = json.dumps(info, indent=1, sort_keys=True).encode()
     meta = {p: _meta(b, rows.get(p)) for p, b in files.items()}
     frames = {t: tables[t].to_pandas() for t in TABLES}
@@ -202,39 +216,128 @@ def build_files(ds, net, settings: ExportSettings, software: dict) -> tuple[dict
     return files, info
 
 
-def _replace_dir(tmp: Path, out: Path) -> None:
-    """Move the written folder ``tmp`` to ``out``, replacing an earlier export there."""
-    if out.exists():
-        if not out.is_dir() or (any(out.iterdir()) and not (out / "SHA256SUMS").is_file()):
-            raise ConfigError(f"export.dir={out}: exists and is not an earlier export (no SHA256SUMS); "
-                              f"choose a new or empty folder")
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        os.replace(out, old)
+#: How many of the files a refused ``export.dir`` would lose its message names.
+NAMED = 3
+
+
+def _entries(folder: Path) -> tuple[list[str], list[str]]:
+    """(every entry that is not a folder, every folder) under ``folder``, as relative paths; a
+    symbolic link is an entry (never followed)."""
+    entries, dirs = [], []
+    for top, subdirs, names in os.walk(folder):
+        rel = Path(top).relative_to(folder)
+        for d in subdirs:
+            (entries if (Path(top) / d).is_symlink() else dirs).append((rel / d).as_posix())
+        entries += [(rel / n).as_posix() for n in names]
+    return sorted(entries), sorted(dirs)
+
+
+def _earlier_export(out: Path) -> tuple[list[str], list[str]]:
+    """(files of the folder ``out`` that replacing it would remove, those it would lose): it is an
+    earlier export when its ``dataset.json`` has format ``acopfbench-export`` and every file is
+    ``SHA256SUMS`` or listed there with the same SHA-256; every other entry would be lost (all of them
+    when the folder is no export)."""
+    entries, _ = _entries(out)
+    try:
+        if (out / "dataset.json").is_symlink():
+            raise ValueError("a link")
+        info = json.loads((out / "dataset.json").read_text(encoding="utf-8"))
+        listed = checks.read_sums(out)
+        is_export = isinstance(info, dict) and info.get("format") == "acopfbench-export"
+    except (OSError, ValueError, checks.CheckStop):
+        is_export = False
+    if not is_export:
+        return entries, entries
+    lost = []
+    for rel in entries:
+        path = out / rel
+        if rel == "SHA256SUMS" and path.is_file() and not path.is_symlink():
+            continue
+        if path.is_symlink() or not path.is_file() or rel not in listed:
+            lost.append(rel)
+        elif checks.sha256_file(path) != listed[rel]:
+            lost.append(f"{rel} (changed since the export)")
+    return entries, lost
+
+
+def check_export_dir(out: Path) -> list[str]:
+    """Refuse (:class:`ConfigError`, one line) an ``export.dir`` that cannot be written or whose
+    replacement would lose a file; returns the files of the earlier export there (none when ``out``
+    is absent or empty)."""
+    if out.is_symlink():
+        raise ConfigError(f"export.dir={out}: is a symbolic link; give the folder itself")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"export.dir={out}: exists and is not a folder")
+    above = out.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ConfigError(f"export.dir={out}: {above} is a file, not a folder")
+    if not out.exists():
+        return []
+    entries, lost = _earlier_export(out)
+    if lost:
+        more = f", and {len(lost) - NAMED} more" if len(lost) > NAMED else ""
+        raise ConfigError(f"export.dir={out}: holds files that are not part of an earlier export "
+                          f"({', '.join(lost[:NAMED])}{more}): they would be lost; choose a new or empty folder "
+                          f"or move them")
+    locked = [d for d in [out, *(out / d for d in _entries(out)[1])] if not os.access(d, os.W_OK)]
+    if entries and locked:
+        raise ConfigError(f"export.dir={out}: the earlier export there is read-only ({locked[0]}), so it cannot "
+                          f"be replaced; make it writable or choose another folder")
+    return entries
+
+
+def _replace_dir(tmp: Path, out: Path, earlier: list[str]) -> None:
+    """Move the written folder ``tmp`` to ``out``; an earlier export there (its files ``earlier``,
+    checked by :func:`check_export_dir`) is moved aside and only those files and the folders they
+    leave empty are removed.  A file that appeared in it meanwhile keeps the old folder (warned)."""
+    if not out.exists():
         os.replace(tmp, out)
-        shutil.rmtree(old)
-    else:
-        os.replace(tmp, out)
+        return
+    old = out.with_name(f".{out.name}.old-{os.getpid()}")
+    os.replace(out, old)
+    os.replace(tmp, out)
+    for rel in earlier:
+        (old / rel).unlink(missing_ok=True)
+    for d in sorted(_entries(old)[1], key=lambda d: -d.count("/")):
+        try:
+            (old / d).rmdir()
+        except OSError:
+            pass
+    try:
+        old.rmdir()
+    except OSError:
+        warnings.warn(f"export.dir={out}: files appeared in the earlier export while this one was written; "
+                      f"they are kept in {old}", stacklevel=3)
 
 
 def export_dataset(ds, net, out_dir: str | Path, settings: ExportSettings | None = None,
                    software: dict | None = None) -> dict:
     """Write the export of the labelled dataset ``ds`` of network ``net`` to ``out_dir`` (see the
     module docstring); ``software``: the exporting environment (versions, commit) for the card.
-    Returns the ``dataset.json`` record with ``files`` (path -> sha256, bytes, rows) added."""
+    Returns the ``dataset.json`` record with ``files`` (path -> sha256, bytes, rows) and
+    ``sha256sums_sha256`` (the SHA-256 of ``SHA256SUMS``, the digest to pin) added.  An ``out_dir``
+    that cannot be written, or whose replacement would lose a file, raises :class:`ConfigError`
+    before anything is written."""
     settings = settings or ExportSettings()
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"export.dir={out}: exists and is not a folder")
+    check_export_dir(out)
     files, info = build_files(ds, net, settings, dict(software or {}))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = None
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
         for path, data in files.items():
             (tmp / path).parent.mkdir(parents=True, exist_ok=True)
             (tmp / path).write_bytes(data)
         os.chmod(tmp, 0o755)
-        _replace_dir(tmp, out)
+        _replace_dir(tmp, out, check_export_dir(out))  # checked again: the folder may have changed meanwhile
+    except OSError as exc:
+        where = exc.filename or out
+        raise ConfigError(f"export.dir={out}: cannot write the export ({exc.strerror or exc} at {where})") from None
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             shutil.rmtree(tmp)
-    return {**info, "files": {p: _meta(b) for p, b in sorted(files.items())}}
+    return {**info, "files": {p: _meta(b) for p, b in sorted(files.items())},
+            "sha256sums_sha256": hashlib.sha256(files["SHA256SUMS"]).hexdigest()}

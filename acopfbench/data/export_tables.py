@@ -59,6 +59,10 @@ def samples_frame(ds, splits: pd.DataFrame, br_status: np.ndarray, gen_status: n
     """The samples table: the dataset's samples with their split, draw and element statuses, rows in
     the order of ``splits``."""
     smp = splits.merge(ds.samples, on="sample", how="left", validate="one_to_one")
+    if "status" not in smp:  # labelled by continuation alone: ok exactly where a global label is
+        smp["status"] = np.where(smp["global_branch"] >= 0, "ok", "failed")
+    if "n_optima" not in smp:
+        smp["n_optima"] = smp["n_ok"].astype(np.int64)
     smp["br_status"] = [br_status] * len(smp)
     smp["gen_status"] = [gen_status] * len(smp)
     return smp

@@ -259,9 +259,14 @@ class Profile(Sampler):
         f = ctx[k % len(ctx)] * rng.uniform(1 - self.sigma, 1 + self.sigma, n_bus)
         return f, f
 
+    def series(self) -> np.ndarray:
+        """The profile's values as read (float64), before scaling."""
+        return read_profile(self.file, self.column)
+
     def content(self, seed: int) -> dict:
-        digest = hashlib.sha256(Path(self.file).read_bytes()).hexdigest()
-        out = {"kind": self.name, "profile_sha256": digest, "column": self.column, "sigma": self.sigma, "seed": int(seed)}
+        # the digest of the values (not of the file's bytes: the same series as CSV or Parquet is the same data)
+        out = {"kind": self.name, "profile_sha256": values_sha256(self.series()), "sigma": self.sigma,
+               "seed": int(seed)}
         if self.u == "max_feasible":
             return {**out, "u": "max_feasible", "r": self.r, "u_star": self.u_star}
         return {**out, "l": self.l, "u": self.u}
@@ -361,3 +366,34 @@ def resolve(sampler: Sampler, net) -> tuple[Sampler, dict]:
         u_star, info = max_feasible_scaling(net)
         return dataclasses.replace(sampler, u_star=float(u_star)), {"u_star": float(u_star), **info}
     return sampler, {}
+
+
+def values_sha256(values) -> str:
+    """The SHA-256 of a series' float64 values (little-endian bytes)."""
+    return hashlib.sha256(np.ascontiguousarray(values, dtype="<f8").tobytes()).hexdigest()
+
+
+def from_content(content: dict, profile_file: str | Path | None = None) -> tuple[Sampler, int]:
+    """(sampler, seed) of a dataset's recorded ``content["sampler"]`` (:meth:`Sampler.content`), so
+    that a reader can draw its loads again.  A profile sampler needs its series: ``profile_file`` (a
+    one-column CSV, as an export ships it), whose values' SHA-256 must be the recorded one
+    (:class:`ConfigError` otherwise, or without it)."""
+    c = dict(content)
+    kind, seed = c.pop("kind", None), c.pop("seed", 0)
+    if kind not in SAMPLERS:
+        raise ConfigError(f"load sampler {kind!r}: not one this acopfbench knows ({', '.join(SAMPLERS)})")
+    if kind == "profile":
+        digest = c.pop("profile_sha256", None)
+        if profile_file is None or values_sha256(read_profile(profile_file)) != digest:
+            raise ConfigError(f"the profile sampler's series (values' SHA-256 {str(digest)[:12]}...) is needed to draw "
+                              f"its loads again{'' if profile_file is None else f'; {profile_file} holds another one'}")
+        c["file"] = str(profile_file)
+    return make_sampler({"name": kind, **c}), int(seed)
+
+
+def profile_csv(sampler: Sampler) -> bytes | None:
+    """A profile sampler's series as a one-column CSV (``load``; values written exactly), for an
+    export to ship (None for the other samplers)."""
+    if not isinstance(sampler, Profile):
+        return None
+    return ("load\n" + "".join(f"{float(v)!r}\n" for v in sampler.series())).encode()

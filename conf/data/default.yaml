@@ -1,5 +1,10 @@
+defaults:
+  - sampler: uniform_per_bus   # the load sampler: uniform_per_bus | glocal | per_load_uniform | profile (conf/data/sampler/)
+  - _self_
+
 n_samples: null        # null: case_defaults (4000 for 22-bus, 1900 for 118-bus, 2000 for 39-bus)
-variation: null        # null: case_defaults (+-1 % for 22-bus, +-0.5 % for 118-bus)
+random_starts: null    # null: each sample labelled by continuation of the nominal optima (the paper's sampler);
+                       # k: from every start (nominal optima, flat, k random); the wide samplers' null is 2
 seed: 0
 test_frac: 0.1
 local_choice: worst    # which strictly local solution labels a local sample: worst | random
