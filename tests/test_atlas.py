@@ -213,3 +213,66 @@ def test_the_global_solvers_records_are_read_by_network(tmp_path):
     f.write_text(json.dumps({"WB2": {"proved": True, "lower_bound": 877.78, "gap": 0.0}}))
     assert ar.global_result("WB2", f)["proved"] and ar.global_result("WB3", f) is None
     assert ar.global_result("WB2", tmp_path / "absent.json") is None
+
+
+# ------------------------------------------------------------------------------------------------
+# a value read from the store never reaches git as an option (issue 26)
+# ------------------------------------------------------------------------------------------------
+
+def _atlas_store(tmp_path_factory, root: Path, commit: str) -> str:
+    """An MLflow store holding one ``experiment=atlas`` sweep with one FINISHED job (case22loop
+    flat) whose ``mlflow.source.git.commit`` tag is ``commit``."""
+    from mlflow.tracking import MlflowClient
+
+    from tests.conftest import mlflow_store
+    uri = mlflow_store(tmp_path_factory, root / "mlflow.db")
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.create_experiment("acopfbench", artifact_location=str(root / "artifacts"))
+    parent = client.create_run(exp, tags={"acopfbench.kind": "sweep"}, run_name="sweep atlas")
+    client.log_param(parent.info.run_id, "overrides", "experiment=atlas")
+    job = client.create_run(exp, tags={"acopfbench.kind": "job", "mlflow.parentRunId": parent.info.run_id,
+                                       "mlflow.source.git.commit": commit, "acopfbench.git_dirty": "false"})
+    for k, v in {"case": "22", "method": "flat", "local_frac": 0.0, "seed": 0, "data.n_samples": 300}.items():
+        client.log_param(job.info.run_id, k, v)
+    for k, v in {"global_rate": 1.0, "cost_ratio_mean": 1.0, "convergence_rate": 1.0}.items():
+        client.log_metric(job.info.run_id, k, v)
+    client.set_terminated(job.info.run_id)
+    client.set_terminated(parent.info.run_id)
+    return uri
+
+
+def test_a_commit_tag_that_reads_as_an_option_never_reaches_git(tmp_path_factory, tmp_path, caplog):
+    """A job whose ``mlflow.source.git.commit`` is ``--output=<file>``: git was handed it as an
+    option and overwrote the file; now the tag is no commit id, reported as unknown with a warning,
+    and the file is left as it was."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    uri = _atlas_store(tmp_path_factory, tmp_path / "store", f"--output={victim}")
+    out = tmp_path / "reports"
+    out.mkdir()
+    with caplog.at_level("WARNING", logger="acopfbench.reporting.atlas_inputs"):
+        path = atlas.generate(parse_args([f"tracking.uri={uri}", f"report.out_dir={out}", "certify=false"]))
+    assert victim.read_text() == "keep me\n"
+    assert "which is not a commit id" in caplog.text and "--output=" in caplog.text
+    row = pd.read_csv(out / "fig_atlas_networks.csv").set_index("network").loc["case22loop"]
+    assert row.commit == "?"
+    assert "| case22loop |" in path.read_text()
+
+
+def test_a_commit_id_from_the_store_still_names_the_discovery_commit():
+    """The checkout's own HEAD as a run's commit: git (with ``--end-of-options`` before it) names
+    the last commit that changed discovery."""
+    import subprocess
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                              cwd=Path(__file__).resolve().parent).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        head = ""
+    if not head:
+        pytest.skip("not a git checkout")
+    runs = pd.DataFrame([{"start_time": 0, "commit": head, "dirty": "false", "run_id": "r0"}])
+    got = ar.discovery_version(runs)
+    assert got.startswith(f"{head[:7]} (discovery ") and got.endswith(")")
+    for bad in ("--output=x", "HEAD", "1234", "g" * 40, "0" * 41, "abc1234 --all"):
+        runs.loc[0, "commit"] = bad
+        assert ar.discovery_version(runs) == "?"

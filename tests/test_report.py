@@ -207,6 +207,116 @@ def test_report_cli_rejects_a_typo(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+def test_report_cli_on_an_empty_file_exits_2_and_leaves_it_empty(tmp_path):
+    """A 0-byte file named as the store: MLflow wrote its schema into it; the report opens stores
+    read-only and refuses it in one line, and the file stays 0 bytes (no report folder either)."""
+    db = tmp_path / "mlflow.db"
+    db.touch()
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    res = subprocess.run([sys.executable, "-m", "acopfbench.report", f"tracking.uri=sqlite:///{db}",
+                          f"report.out_dir={tmp_path / 'out'}", f"hydra.run.dir={tmp_path / 'hydra'}"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr[-3000:]
+    assert res.stderr.strip().splitlines() == [
+        f"acopfbench-report: error: the MLflow store {db} is an empty file (0 bytes), not an MLflow store; the "
+        "report reads a store and never creates one: name the store the runs wrote"]
+    assert db.stat().st_size == 0
+    assert not (tmp_path / "out").exists() and not (tmp_path / "mlflow.db.lock").exists()
+
+
+def _bad_store(kind: str, path: Path, template: Path) -> None:
+    """Make ``path`` the bad store ``kind`` (from a copy of an empty MLflow store ``template``)."""
+    import sqlite3
+    good = template.read_bytes()
+    if kind == "folder":
+        path.mkdir()
+    elif kind == "text":
+        path.write_text("not a database\n" * 20)
+    elif kind in ("foreign", "no-tables"):
+        con = sqlite3.connect(path)
+        con.execute("CREATE TABLE samples (x REAL)")
+        if kind == "no-tables":
+            con.execute("DROP TABLE samples")
+        con.commit()
+        con.close()
+    elif kind == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif kind == "corrupt":  # pages 2-20 overwritten: the header and sqlite_master's first page intact
+        path.write_bytes(good[:4096] + bytes(range(256)) * 16 * 19 + good[4096 * 20:])
+    elif kind == "no-default-experiment":  # MLflow would create experiment 0 on opening it
+        path.write_bytes(good)
+        con = sqlite3.connect(path)
+        con.execute("PRAGMA foreign_keys = OFF")
+        con.execute("DELETE FROM experiment_tags WHERE experiment_id = 0")
+        con.execute("DELETE FROM experiments WHERE experiment_id = 0")
+        con.commit()
+        con.close()
+
+
+BAD_STORES = {"folder": "is a folder, not a sqlite file",
+              "text": "is not a sqlite database (it does not start with sqlite's header",
+              "foreign": "is a sqlite database but not an MLflow store (no table alembic_version, experiments, runs; "
+                         "it holds samples)",
+              "no-tables": "is a sqlite database but not an MLflow store (no table alembic_version, experiments, runs; "
+                           "it holds no table)",
+              "truncated": "is truncated: its header gives",
+              "corrupt": "is a damaged sqlite database (sqlite's quick_check:",
+              "no-default-experiment": "has no Default experiment (id 0), which MLflow would create"}
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_STORES))
+def test_report_refuses_a_bad_store_at_once_and_writes_nothing(kind, tmp_path_factory, tmp_path):
+    """A folder (MLflow retried it for about 106 s), a file that is not sqlite, another program's
+    database, a truncated or damaged store (a traceback), one MLflow would change on opening: one
+    :class:`TrackingStoreError` naming the file, in well under a second, the file's bytes unchanged."""
+    import hashlib
+    import time
+
+    from acopfbench.core.errors import InputError, TrackingStoreError
+    template = Path(mlflow_store(tmp_path_factory, tmp_path / "template.db")[len("sqlite:///"):])
+    db = tmp_path / "mlflow.db"
+    _bad_store(kind, db, template)
+    before = hashlib.sha256(db.read_bytes()).hexdigest() if db.is_file() else None
+    t0 = time.perf_counter()
+    with pytest.raises(TrackingStoreError) as ei:
+        generate(f"sqlite:///{db}", "acopfbench", tmp_path / "out", log_to_parent=False)
+    assert time.perf_counter() - t0 < 2
+    assert isinstance(ei.value, InputError)
+    assert str(ei.value).startswith(f"the MLflow store {db} ") and BAD_STORES[kind] in str(ei.value)
+    assert "\n" not in str(ei.value)
+    if before is not None:
+        assert hashlib.sha256(db.read_bytes()).hexdigest() == before
+    else:
+        assert not any(db.iterdir())
+    assert not (tmp_path / "out").exists()
+
+
+def test_report_of_a_server_that_is_down_says_so_at_once(tmp_path):
+    """No server at the URI: one probe, one line, in seconds (MLflow's own HTTP retries take minutes)."""
+    import time
+
+    from acopfbench.core.errors import TrackingStoreError
+    t0 = time.perf_counter()
+    with pytest.raises(TrackingStoreError, match=r"no MLflow tracking server answers at http://127\.0\.0\.1:9 "):
+        generate("http://127.0.0.1:9", "acopfbench", tmp_path / "out")
+    assert time.perf_counter() - t0 < 6
+
+
+@pytest.mark.slow  # the synthetic 14-run sweep (10 s to build) and a full report with its figures (13 s)
+def test_report_leaves_the_store_unchanged(seeded_sweep, tmp_path):
+    """The report reads the store and logs its files to the sweep's parent run as artifacts: the
+    store's database is byte for byte what it was."""
+    import hashlib
+    from mlflow.tracking import MlflowClient
+    uri, parent, _ = seeded_sweep
+    db = Path(uri[len("sqlite:///"):])
+    before = hashlib.sha256(db.read_bytes()).hexdigest()
+    res = generate(uri, "acopfbench", tmp_path / "out", sweep=parent, n_boot=20)
+    assert res["runs"] == 14 and res["logged_to"] == [parent]
+    assert hashlib.sha256(db.read_bytes()).hexdigest() == before
+    assert "report/REPORT.md" in {a.path for a in MlflowClient(tracking_uri=uri).list_artifacts(parent, "report")}
+
+
 @pytest.mark.slow  # reads the 4-job CLI sweep (35 s to build): in make test-slow, so that make test stays under 3 min
 def test_report_of_a_sweep_is_logged_to_its_parent_run(generated, tmp_path):
     from mlflow.tracking import MlflowClient
@@ -307,3 +417,29 @@ def test_report_sections_can_be_extended(seeded_sweep, tmp_path):
              sections=[*report.SECTIONS, atlas])
     text = (tmp_path / "REPORT.md").read_text()
     assert calls == [6] and text.index("## Our numbers") < text.index("## Atlas")
+
+
+def test_main_job_passes_only_a_run_id_to_the_report(tmp_path, monkeypatch, capsys):
+    """``make run`` reads the sweep's parent run id from its folder and hands it to the report: a
+    file holding anything else stops it (exit 2) before the report is called."""
+    from acopfbench.app import main_job
+    calls = []
+
+    def call(cmd, env=None):
+        calls.append(cmd)
+        for a in cmd:  # the sweep: it leaves its parent run id in its folder
+            if a.startswith("hydra.sweep.dir="):
+                sweep = Path(a.split("=", 1)[1])
+                sweep.mkdir(parents=True)
+                (sweep / "mlflow_parent_run_id").write_text(parent)
+        return 0
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(main_job.subprocess, "call", call)
+    parent = "--output=x hydra.run.dir=/"
+    assert main_job.main([]) == 2 and len(calls) == 1
+    assert "not an MLflow run id" in capsys.readouterr().err
+    calls.clear()
+    parent = "0123456789abcdef0123456789abcdef"
+    monkeypatch.setattr(main_job.time, "strftime", lambda fmt: "second")
+    assert main_job.main([]) == 0 and len(calls) == 2
+    assert calls[1][-1] == f"report.sweep={parent}"

@@ -264,6 +264,85 @@ def test_unreachable_uri_does_not_stall_each_tracker(monkeypatch):
     assert time.perf_counter() - t0 < 4
 
 
+# ------------------------------------------------------------------------------------------------
+# a store path that is no MLflow store (issue 26)
+# ------------------------------------------------------------------------------------------------
+
+def _one_warning(err: str, uri: str) -> str:
+    lines = [ln for ln in err.splitlines() if "is unreachable" in ln]
+    assert len(lines) == 1 and uri in lines[0], err[-3000:]
+    return lines[0]
+
+
+def test_a_store_path_that_is_a_folder_turns_tracking_off_at_once(tmp_path, monkeypatch, capsys):
+    """MLflow retried a folder for about 106 s before its error; the run says so in one line at
+    once, and nothing is made in or beside the folder."""
+    folder = tmp_path / "store"
+    folder.mkdir()
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    monkeypatch.setattr(tracking, "_UNREACHABLE", set())
+    t0 = time.perf_counter()
+    tr = Tracker(True, sqlite_uri(folder), "unit")
+    assert time.perf_counter() - t0 < 2
+    assert not tr.enabled and tr.start("r") is None
+    line = _one_warning(capsys.readouterr().err, sqlite_uri(folder))
+    assert f"the MLflow store {folder} is a folder, not a sqlite file" in line
+    assert not any(folder.iterdir()) and [p.name for p in tmp_path.iterdir()] == ["store"]
+
+
+def test_another_programs_sqlite_file_is_not_made_a_store(tmp_path, monkeypatch, capsys):
+    """A sqlite database of something else: MLflow wrote its tables into it; it is refused, byte for
+    byte unchanged."""
+    import sqlite3
+    db = tmp_path / "results.db"
+    con = sqlite3.connect(db)
+    con.execute("CREATE TABLE samples (x REAL)")
+    con.execute("INSERT INTO samples VALUES (1.5)")
+    con.commit()
+    con.close()
+    before = db.read_bytes()
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    monkeypatch.setattr(tracking, "_UNREACHABLE", set())
+    t0 = time.perf_counter()
+    assert not Tracker(True, sqlite_uri(db), "unit").enabled
+    assert time.perf_counter() - t0 < 2
+    line = _one_warning(capsys.readouterr().err, sqlite_uri(db))
+    assert "is another program's sqlite database (tables: samples), not an MLflow store" in line
+    assert db.read_bytes() == before
+
+
+def test_a_damaged_store_is_said_so_and_not_retried(tmp_path_factory, tmp_path, monkeypatch, capsys):
+    """A store with damaged pages: one line saying so (it was retried for 15 s as a migration race,
+    with advice to move a half-migrated store aside)."""
+    uri = mlflow_store(tmp_path_factory, tmp_path / "mlflow.db")
+    db = tmp_path / "mlflow.db"
+    good = db.read_bytes()
+    db.write_bytes(good[:4096] + bytes(range(256)) * 16 * 19 + good[4096 * 20:])
+    before = db.read_bytes()
+    monkeypatch.setattr(tracking, "_WARNED", False)
+    monkeypatch.setattr(tracking, "_UNREACHABLE", set())
+    t0 = time.perf_counter()
+    assert not Tracker(True, uri, "unit").enabled
+    assert time.perf_counter() - t0 < 5
+    line = _one_warning(capsys.readouterr().err, uri)
+    assert f"the MLflow store {db} is a damaged sqlite database" in line and "half-migrated" not in line
+    assert db.read_bytes() == before
+
+
+@pytest.mark.slow  # MLflow creates and migrates a new store's tables (3-6 s)
+def test_a_0_byte_file_is_a_new_store_for_a_run(tmp_path, monkeypatch):
+    """What sqlite reads as an empty database (and what a creation interrupted before its first
+    table leaves): a run makes it its store (the report refuses it: tests/test_report.py)."""
+    db = tmp_path / "mlflow.db"
+    db.touch()
+    monkeypatch.setattr(tracking, "_UNREACHABLE", set())
+    tr = Tracker(True, sqlite_uri(db), "unit")
+    assert tr.enabled and tr.start("r") is not None
+    tr.end("FINISHED")
+    _, runs = all_runs(sqlite_uri(db), "unit")
+    assert [r.info.status for r in runs] == ["FINISHED"]
+
+
 @pytest.mark.slow  # a 2-job CLI sweep (the in-process tests above keep the unreachable store fast)
 def test_unreachable_uri_sweep_still_writes_metrics(tmp_path_factory, tmp_path):
     sweep = tmp_path / "sweep"
@@ -518,9 +597,9 @@ def test_sigterm_ends_a_sweep_and_its_parent_as_killed(tmp_path_factory, tmp_pat
     assert parent.info.status == "KILLED", err[-3000:]
     children = [r for r in runs.values() if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
     assert [r.info.status for r in children] == ["KILLED"]  # the second job never started
-    # the summary of the sweep says what happened to each job
+    # the summary of the sweep says what happened to each job, the one that never started too
     summary = pd.read_csv(sweep / tracking.SUMMARY_FILE)
-    assert list(summary.status) == ["KILLED"]
+    assert list(summary.status) == ["KILLED", "NOT_STARTED"]
     assert tracking.SUMMARY_FILE in {a.path for a in client.list_artifacts(parent.info.run_id)}
 
 
@@ -611,3 +690,145 @@ def test_job_log_tells_the_runs_story(four_job_sweep):
     for words in ("network case22loop", "dataset case22loop", "train nn1", "epochs", "evaluate lagrangian",
                   "metrics:"):
         assert words in text, words
+
+
+# ------------------------------------------------------------------------------------------------
+# a shared tracking server, as teams run MLflow (issue 26)
+# ------------------------------------------------------------------------------------------------
+
+SERVER_START_S = 180.0  # mlflow server migrates its new store and starts uvicorn: 30-40 s on 2 busy cores
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """End the server's whole process group (the mlflow CLI and its uvicorn workers): SIGTERM, then
+    SIGKILL after 20 s."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=20)
+    except ProcessLookupError:
+        pass
+
+
+def _start_server(root: Path) -> tuple[subprocess.Popen, str]:
+    """``mlflow server`` on 127.0.0.1 at a free port, its store and served artifacts under ``root``;
+    returns it once ``/health`` answers (within :data:`SERVER_START_S`)."""
+    import requests
+    port = _free_port()
+    log = open(root / "server.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
+                             "--backend-store-uri", f"sqlite:///{root / 'server.db'}", "--serve-artifacts",
+                             "--artifacts-destination", str(root / "artifacts"), "--workers", "1"],
+                            cwd=root, env={**os.environ, "OMP_NUM_THREADS": "1"}, stdout=log,
+                            stderr=subprocess.STDOUT, start_new_session=True)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + SERVER_START_S
+    try:
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError(f"mlflow server exited {proc.returncode}:\n"
+                                     f"{(root / 'server.log').read_text()[-3000:]}")
+            try:
+                if requests.get(url + "/health", timeout=2).status_code == 200:
+                    return proc, url
+            except requests.RequestException:
+                pass
+            if time.monotonic() > deadline:
+                raise AssertionError(f"mlflow server did not answer within {SERVER_START_S:.0f} s:\n"
+                                     f"{(root / 'server.log').read_text()[-3000:]}")
+            time.sleep(0.5)
+    except BaseException:
+        _stop(proc)
+        raise
+
+
+def _run_until_warned(args, cwd: Path, marker: str, timeout: float = 300):
+    """Run the CLI ``args``; (seconds until a stderr line holding ``marker`` appeared or None,
+    the process, its stderr)."""
+    import threading
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    seen, lines = [], []
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            if marker in line and not seen:
+                seen.append(time.monotonic() - t0)
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        proc.wait(timeout=timeout)
+    finally:
+        _stop(proc)
+    reader.join(timeout=10)
+    return (seen[0] if seen else None), proc, "".join(lines)
+
+
+@pytest.mark.slow  # starts a real mlflow server (30-40 s), then a 2-job sweep, the report and the atlas against it
+def test_a_sweep_the_report_and_the_atlas_against_a_real_mlflow_server(tmp_path_factory, tmp_path):
+    root = tmp_path / "server"
+    root.mkdir()
+    proc, url = _start_server(root)
+    try:
+        sweep = tmp_path / "sweep"
+        out = cli(["-m", "acopfbench", "-m", "seed=0,1", "case=22", "data.n_samples=40", "data.certificate=false",
+                   "model.max_epochs=3", f"hydra.sweep.dir={sweep}", f"data.cache_dir={shared_cache(tmp_path_factory)}",
+                   f"tracking.uri={url}"], cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "is unreachable" not in out.stderr
+        client, runs = all_runs(url)
+        parent = next(r for r in runs if r.data.tags.get("acopfbench.kind") == "sweep")
+        jobs = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
+        assert parent.info.status == "FINISHED" and (sweep / PARENT_FILE).read_text().strip() == parent.info.run_id
+        assert sorted(r.data.params["seed"] for r in jobs) == ["0", "1"]
+        assert all(r.info.status == "FINISHED" for r in jobs)
+        for r in jobs:  # the artifacts went through the server, to its destination
+            assert r.info.artifact_uri.startswith("mlflow-artifacts:/")
+            assert "metrics.json" in {a.path for a in client.list_artifacts(r.info.run_id)}
+        assert any(root.joinpath("artifacts").rglob("metrics.json"))
+        assert not (tmp_path / "runs").exists() and not (tmp_path / "mlruns").exists()
+
+        report = tmp_path / "report"
+        out = cli(["-m", "acopfbench.report", f"tracking.uri={url}", f"report.out_dir={report}",
+                   f"report.sweep={parent.info.run_id}", "report.n_boot=20", f"hydra.run.dir={tmp_path / 'hydra'}"],
+                  cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "2 runs, 1 points (1 with 2 seeds)" in out.stdout
+        assert (report / "REPORT.md").is_file() and (report / "LEADERBOARD.md").is_file()
+        assert "report/REPORT.md" in {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
+
+        atlas = tmp_path / "atlas"
+        out = cli(["-m", "acopfbench.atlas", f"tracking.uri={url}", f"report.sweep={parent.info.run_id}",
+                   f"report.out_dir={atlas}", "certify=false"], cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "| case22loop |" in (atlas / "ATLAS.md").read_text()
+    finally:
+        _stop(proc)
+
+    # the server stopped: a run says so in one line within 30 s and still writes its results
+    assert proc.poll() is not None
+    run_dir = tmp_path / "after"
+    seconds, run, err = _run_until_warned(
+        ["-m", "acopfbench", "case=22", "data.n_samples=40", "data.certificate=false", "model.max_epochs=3",
+         f"hydra.run.dir={run_dir}", f"data.cache_dir={shared_cache(tmp_path_factory)}", f"tracking.uri={url}"],
+        tmp_path, "is unreachable")
+    assert run.returncode == 0, err[-3000:]
+    print(f"server stopped: the run's one line after {seconds:.1f} s")  # shown with pytest -s
+    assert seconds is not None and seconds < 30, err[-3000:]
+    line = _one_warning(err, url)
+    assert f"no MLflow tracking server answers at {url} (Connection refused" in line
+    assert json.loads((run_dir / "metrics.json").read_text())["n_test"] == 4

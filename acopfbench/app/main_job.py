@@ -7,6 +7,7 @@ from that sweep, and prints where the results, the figures and the MLflow UI com
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -34,7 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     print("[main job] 2/2 report from the tracked runs", flush=True)
     rep = [sys.executable, "-m", "acopfbench.report", f"report.out_dir={out_dir}"]
     if parent.exists():
-        rep.append(f"report.sweep={parent.read_text().strip()}")
+        run_id = parent.read_text().strip()
+        if not re.fullmatch(r"[0-9a-f]{32}", run_id):  # an MLflow run id; anything else never reaches the report
+            print(f"[main job] error: {parent} holds {run_id[:80]!r}, not an MLflow run id (32 hex digits)",
+                  file=sys.stderr)
+            return 2
+        rep.append(f"report.sweep={run_id}")
     rc = subprocess.call(rep, env=env)
     if rc != 0:
         return rc

@@ -22,9 +22,10 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.core.errors import ReportError
-from acopfbench.reporting.run_reader import latest, open_experiment, sweep_ids
+from acopfbench.reporting.run_reader import latest, open_experiment, search_runs, sweep_ids
 from acopfbench.grid.cases import ALIASES
 from acopfbench.reporting.paper_report import method_label  # the one definition of the runs' method labels
+from acopfbench.tracking.provenance import valid_commit
 
 log = logging.getLogger(__name__)
 
@@ -128,10 +129,10 @@ def load_network(case: str, modify=None):
     return apply_modifications(load_case(case), modify or None)
 
 
-def atlas_sweeps(client, experiment_id: str, sweep: str | None) -> list[str]:
+def atlas_sweeps(client, experiment_id: str, sweep: str | None, uri: str = "") -> list[str]:
     """The parent runs to read: those named by ``sweep`` (run ids or prefixes, or run names,
     comma-separated), else every sweep whose overrides hold ``experiment=atlas``."""
-    parents = client.search_runs([experiment_id], "tags.`acopfbench.kind` = 'sweep'", max_results=5000)
+    parents = search_runs(client, uri, experiment_id, "tags.`acopfbench.kind` = 'sweep'", max_results=5000)
     if sweep:
         return sweep_ids(parents, sweep, "the experiment; list them in the MLflow UI")
     return [r.info.run_id for r in parents if _is_atlas(r)]
@@ -166,11 +167,11 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
     """The atlas's job runs (FINISHED or FAILED; a KILLED or RUNNING one is left out) from the
     MLflow store at ``uri``: see :func:`atlas_sweeps` for which sweeps."""
     client, exp_id = open_experiment(uri, experiment, "run python -m acopfbench -m experiment=atlas")
-    parents = set(atlas_sweeps(client, exp_id, sweep))
+    parents = set(atlas_sweeps(client, exp_id, sweep, uri))
     if not parents:
         raise ReportError(f"no sweep of experiment=atlas at {uri}; run python -m acopfbench -m experiment=atlas")
     rows = []
-    for r in client.search_runs([exp_id], "tags.`acopfbench.kind` = 'job'", max_results=50000):
+    for r in search_runs(client, uri, exp_id, "tags.`acopfbench.kind` = 'job'"):
         if r.info.status in ("FINISHED", "FAILED") and r.data.tags.get("mlflow.parentRunId") in parents:
             rows.append(run_row(r))
     return latest(rows, ATLAS_KEYS)
@@ -265,17 +266,23 @@ def discovery_version(runs: pd.DataFrame) -> str:
     if not len(runs):
         return "?"
     r = runs.sort_values("start_time").iloc[0]
-    c = str(r.commit or "")
-    if not c:
+    raw = str(r.commit or "") if r.commit == r.commit else ""  # NaN where the run has no commit tag
+    if not raw:
+        return "?"
+    c = valid_commit(raw)
+    if c is None:  # a tag that is no commit id is never handed to git (it could read as an option)
+        log.warning("atlas: run %s records mlflow.source.git.commit=%r, which is not a commit id (7-40 hex "
+                    "digits); its commit is reported as unknown", r.get("run_id", "?"), raw[:80])
         return "?"
     out = f"{c[:7]}{'+dirty' if str(r.dirty).lower() == 'true' else ''}"
     import subprocess
-    try:
-        d = subprocess.run(["git", "log", "-1", "--format=%h", c, "--", *DISCOVERY_FILES], capture_output=True,
-                           text=True, timeout=10, cwd=Path(__file__).resolve().parents[2]).stdout.strip()
+    try:  # --end-of-options: whatever follows is a revision, never an option (git >= 2.24)
+        d = subprocess.run(["git", "log", "-1", "--format=%h", "--end-of-options", c, "--", *DISCOVERY_FILES],
+                           capture_output=True, text=True, timeout=10, cwd=Path(__file__).resolve().parents[2],
+                           stdin=subprocess.DEVNULL).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         d = ""
-    return f"{out} (discovery {d})" if d else out
+    return f"{out} (discovery {d})" if valid_commit(d) else out
 
 
 def instance_summary(run_dir: str | None, rtol: float = 1e-4) -> str:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from acopfbench.reporting.run_reader import latest, open_experiment, point_key, sweep_ids
+from acopfbench.reporting.run_reader import latest, open_experiment, point_key, search_runs, sweep_ids
 from acopfbench.grid.cases import ALIASES
 from acopfbench.reporting.paper_figures import TwoBus, fig_2bus, fig_39_time, fig_cost_ratio, instances  # noqa: F401  (re-exported)
 from acopfbench.reporting.intervals import aggregate, check_report_settings, fmt
@@ -40,7 +40,7 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
     case/method/local_frac/seed, the method's package and version (a plugin's, or acopfbench's),
     the job's command-line overrides (where logged), all metrics, run id, dir."""
     client, exp_id = open_experiment(uri, experiment, "run some experiments first")
-    runs = client.search_runs([exp_id], max_results=50000)
+    runs = search_runs(client, uri, exp_id)
     parents = set(sweep_ids(runs, sweep, f"experiment {experiment!r}"))
     rows = []
     for r in runs:
@@ -230,28 +230,31 @@ def sweep_parents(uri: str, experiment: str, sweep: str | None) -> list[str]:
     """The parent run ids that ``sweep`` (ids, id prefixes or run names, comma-separated) names."""
     if not sweep:
         return []
-    from mlflow.tracking import MlflowClient
-    client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name(experiment)
-    if exp is None:
-        return []
-    runs = client.search_runs([exp.experiment_id], "tags.`acopfbench.kind` = 'sweep'", max_results=50000)
+    client, exp_id = open_experiment(uri, experiment, "run some experiments first")
+    runs = search_runs(client, uri, exp_id, "tags.`acopfbench.kind` = 'sweep'")
     wants = [w.strip() for w in str(sweep).split(",")]
     return [r.info.run_id for r in runs if any(r.info.run_id.startswith(w) or r.info.run_name == w for w in wants)]
 
 
 def log_to_sweeps(uri: str, experiment: str, sweep: str | None, out: Path) -> list[str]:
     """Log the report's figures, tables and REPORT.md to the parent run of each sweep it covers
-    (artifact folder ``report/``); returns those run ids."""
-    from acopfbench.tracking.tracker import Tracker
+    (artifact folder ``report/``); returns those run ids.  Only artifacts are added (files in the
+    runs' artifact store): the store's database is not written to.  A failure is a warning: the
+    report is written already."""
+    from mlflow.tracking import MlflowClient
     ids = sweep_parents(uri, experiment, sweep)
+    client = MlflowClient(tracking_uri=uri)
+    logged = []
     for rid in ids:
-        t = Tracker(True, uri, experiment)
-        t.run_id = rid
-        t.log_artifacts_to(out, "report")
-    if ids:
-        log.info("report logged to the sweep parent run(s) %s", ", ".join(ids))
-    return ids
+        try:
+            client.log_artifacts(rid, str(out), "report")
+            logged.append(rid)
+        except Exception as exc:  # noqa: BLE001 - an artifact store that refuses: the report stands
+            log.warning("could not log the report to the sweep parent run %s: %s: %s", rid, type(exc).__name__,
+                        (str(exc).splitlines() or [""])[0][:200])
+    if logged:
+        log.info("report logged to the sweep parent run(s) %s", ", ".join(logged))
+    return logged
 
 
 def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None = None,
@@ -263,8 +266,8 @@ def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None =
     ``sections``: REPORT.md's sections (default :data:`SECTIONS`)."""
     check_report_settings(n_boot, level, boot_seed)
     out = Path(out_dir)
+    runs = load_runs(uri, experiment, sweep)  # first: a store that cannot be read leaves no folder behind
     out.mkdir(parents=True, exist_ok=True)
-    runs = load_runs(uri, experiment, sweep)
     points = aggregate(runs, lambda r: instances(r, uri), n_boot=n_boot, seed=boot_seed, level=level)
     figures = []
     figures += fig_cost_ratio(points, "case22loop", out, "22-bus: cost against training-set quality")

@@ -10,21 +10,41 @@ from acopfbench.core.errors import ReportError
 
 def open_experiment(uri: str, experiment: str, hint: str):
     """``(client, experiment_id)`` of ``experiment`` at ``uri``; :class:`ReportError` (with ``hint``,
-    the command that makes runs) when there is none; a sqlite store that does not exist is
-    refused as such, not created."""
+    the command that makes runs) when there is none.  The store is only read: a sqlite store is
+    checked before MLflow opens it (:func:`acopfbench.tracking.store_check.check_store`: one that
+    does not exist is refused as such, not created; a folder, an empty or foreign file, a damaged
+    store or one MLflow would change on opening: a
+    :class:`~acopfbench.core.errors.TrackingStoreError`), a tracking server is probed with one
+    short request; an error of MLflow's own while opening is one :class:`ReportError`."""
     import logging
-    from pathlib import Path
 
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
+    from acopfbench.tracking.store_check import check_store
+    if check_store(uri, for_writing=False) == "absent":
         raise ReportError(f"no MLflow store at {uri} (no such file); {hint}")
     from mlflow.tracking import MlflowClient
     logging.getLogger("alembic").setLevel(logging.WARNING)  # a store's migration messages are no report's news
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
-    client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name(experiment)
+    try:
+        client = MlflowClient(tracking_uri=uri)
+        exp = client.get_experiment_by_name(experiment)
+    except Exception as exc:  # noqa: BLE001 - MLflow's and the database's errors: one line, no traceback
+        raise ReportError(f"cannot read the MLflow store at {uri}: {_first_line(exc)}") from None
     if exp is None:
         raise ReportError(f"no MLflow experiment {experiment!r} at {uri}; {hint}")
     return client, exp.experiment_id
+
+
+def _first_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0][:300]}"
+
+
+def search_runs(client, uri: str, experiment_id: str, filter_string: str = "", max_results: int = 50000):
+    """``client.search_runs`` of one experiment; an error of the store (a page of a damaged
+    sqlite file that only this read reaches, a server that went away) is one :class:`ReportError`."""
+    try:
+        return client.search_runs([experiment_id], filter_string, max_results=max_results)
+    except Exception as exc:  # noqa: BLE001
+        raise ReportError(f"cannot read the runs of the MLflow store at {uri}: {_first_line(exc)}") from None
 
 
 def sweep_ids(candidates, sweep: str | None, where: str) -> list[str]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import getpass
 import os
 import platform
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,18 @@ from pathlib import Path
 from acopfbench import __version__
 from acopfbench.core.threads import THREAD_VARS
 from acopfbench.core.versions import ipopt_version  # noqa: F401  (re-exported)
+
+
+#: A git commit id as a run records it: 7 to 40 hexadecimal digits (an abbreviated or full SHA-1)
+COMMIT_RE = re.compile(r"[0-9a-fA-F]{7,40}")
+
+
+def valid_commit(value) -> str | None:
+    """``value`` where it is a git commit id (:data:`COMMIT_RE`), else None: a value read from a
+    store, a dataset or a file is passed to git only after this check (so that a tag reading
+    ``--output=<file>`` never reaches git as an option)."""
+    text = str(value or "").strip()
+    return text if COMMIT_RE.fullmatch(text) else None
 
 
 def _git(*args: str) -> str | None:
@@ -27,7 +40,8 @@ def _git(*args: str) -> str | None:
 
 
 def git_commit() -> str:
-    return _git("rev-parse", "HEAD") or "unknown"
+    """The package checkout's HEAD commit, or ``'unknown'`` (no checkout, or not a commit id)."""
+    return valid_commit(_git("rev-parse", "--verify", "HEAD")) or "unknown"
 
 
 def git_dirty() -> bool | None:

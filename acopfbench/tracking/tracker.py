@@ -9,9 +9,11 @@ steps, stage times; then those of ``metrics.json``), and artifacts (resolved con
 results, weights, logs); the tags and the environment come from :mod:`acopfbench.tracking.provenance`.
 A Hydra multirun is one parent run (:mod:`acopfbench.tracking.sweep_parent`; its id is kept in the sweep
 directory, :data:`PARENT_FILE`) with one child run per job.  Calls are retried when
-sqlite reports a lock, so parallel jobs writing to one store lose no run.  When the store cannot be
-reached, the run still writes its own run directory, and :class:`Tracker` says so once and turns
-itself off.
+sqlite reports a lock, so parallel jobs writing to one store lose no run.  Before MLflow opens a
+store it is checked (:mod:`acopfbench.tracking.store_check`): a sqlite path that is a folder, a
+file that is not sqlite, a truncated or damaged one, another program's database, a tracking server
+that does not answer.  When the store cannot be reached or is refused, the run still writes its own
+run directory, and :class:`Tracker` says so once, in one line, and turns itself off.
 
 How one tracked job starts and ends (FINISHED, FAILED, KILLED): :mod:`acopfbench.bench.tracked_job`.
 """
@@ -26,7 +28,9 @@ import sys
 import time
 from pathlib import Path
 
+from acopfbench.core.errors import TrackingStoreError
 from acopfbench.tracking.provenance import environment, git_commit, git_dirty, source_tags, standard_tags  # noqa: F401  (re-exported)
+from acopfbench.tracking.store_check import check_store, sqlite_path
 
 log = logging.getLogger(__name__)
 
@@ -74,9 +78,17 @@ MIGRATION_WAIT_S = 1.0  # the first wait before opening such a store again (then
 _MIGRATION_RACE = ("alembic", "already exists", "duplicate column", "expected to match one row")
 
 
+#: what sqlite says of a file that is damaged (no race: opening it again cannot help)
+_DAMAGED = ("database disk image is malformed", "file is not a database", "file is encrypted")
+
+
+def _damaged(exc: Exception) -> bool:
+    return any(k in str(exc).lower() for k in _DAMAGED)
+
+
 def _migration_race(exc: Exception) -> bool:
     text = f"{type(exc).__module__}.{type(exc).__name__}: {exc}".lower()
-    return any(k in text for k in _MIGRATION_RACE)
+    return not _damaged(exc) and any(k in text for k in _MIGRATION_RACE)
 
 
 def _forget_engine(uri: str) -> None:
@@ -102,6 +114,10 @@ def _open_store(uri: str, name: str, tries: int = 6):
             client = MlflowClient(tracking_uri=uri)
             return client, _retry(client.get_experiment_by_name, name)
         except Exception as exc:
+            if _damaged(exc) and (db := sqlite_path(uri)) is not None:
+                raise TrackingStoreError(f"the MLflow store {db} is a damaged sqlite database (sqlite: "
+                                         f"{next(k for k in _DAMAGED if k in str(exc).lower())}); restore it "
+                                         "from a copy or move it aside") from None
             if k == tries - 1 or not _migration_race(exc):
                 raise
             log.debug("store being migrated by another process (%s); retrying", exc)
@@ -182,9 +198,12 @@ class Tracker:
             if _migration_race(exc) and self.uri.startswith("sqlite:///"):
                 hint = (f" Its tables were left half-migrated, most likely by two processes creating the "
                         f"store at once: move {self.uri[len('sqlite:///'):]} aside and run again.")
-            msg = (f"MLflow tracking at {self.uri} is unreachable ({type(exc).__name__}: "
-                   f"{(str(exc).splitlines() or [''])[0][:200]}); the run directory still holds every "
-                   f"result.{hint} Set tracking.enabled=false to silence this.")
+            if isinstance(exc, TrackingStoreError):  # our own check: its message says what is wrong
+                detail = " ".join(str(exc).split())
+            else:
+                detail = f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0][:200]}"
+            msg = (f"MLflow tracking at {self.uri} is unreachable ({detail}); the run directory still holds "
+                   f"every result.{hint} Set tracking.enabled=false to silence this.")
             log.warning(msg)
             if not _logs_to_stderr():
                 print(f"[acopfbench] {msg}", file=sys.stderr)
@@ -199,10 +218,14 @@ class Tracker:
             # import, which configures its loggers afresh)
             logging.getLogger("alembic").setLevel(logging.WARNING)
             logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
-            if self.uri.startswith(("http://", "https://")):
-                import requests  # one quick probe instead of MLflow's minutes of HTTP retries
-                requests.get(self.uri.rstrip("/") + "/health", timeout=5).raise_for_status()
+            db = sqlite_path(self.uri)
+            if db is None or db.is_dir():
+                # a server: one quick probe, not MLflow's minutes of HTTP retries; a folder: refused
+                # before a lock file is made beside it
+                check_store(self.uri, for_writing=True)
             with _store_lock(self.uri):
+                if db is not None:  # a foreign or damaged file: refused at once, under the creation lock (MLflow
+                    check_store(self.uri, for_writing=True)  # would write its tables into another program's file)
                 self.client, exp = _open_store(self.uri, self.experiment_name)
                 if exp is None:
                     try:
