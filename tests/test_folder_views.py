@@ -93,3 +93,18 @@ def test_to_heterodata_validates_and_feeds_a_hetero_gnn(export22):
     assert tuple(out["bus"].shape) == (4 * 22, 2) and torch.isfinite(out["bus"]).all()
     loss = torch.nn.functional.mse_loss(out["bus"], batch["bus"].y)
     loss.backward()
+
+
+def test_the_torch_view_verifies_the_folder_first(export22, tmp_path):
+    """A folder whose Parquet file was changed after the export is refused by the training view,
+    naming the file, before any row is read."""
+    import shutil
+    from acopfbench.core.errors import DatasetError
+    from acopfbench.learning.folder_dataset import ExportedOPFDataset
+    bad = tmp_path / "altered"
+    shutil.copytree(export22.folder, bad)
+    f = sorted((bad / "samples").glob("train-*.parquet"))[0]
+    f.write_bytes(f.read_bytes()[:-8] + b"\0" * 8)
+    with pytest.raises(DatasetError, match="train-00000-of-00001.parquet"):
+        ExportedOPFDataset(bad)
+    assert len(ExportedOPFDataset(export22.folder)) > 0

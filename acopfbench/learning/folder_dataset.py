@@ -51,12 +51,16 @@ def _label_rows(sol, label: str):
 
 class ExportedOPFDataset(Dataset):
     """The samples of ``split`` (a name or a tuple of names) of the exported folder ``root``, each
-    with its ``label`` (see the module docstring), as tensors of ``dtype`` (floats)."""
+    with its ``label`` (see the module docstring), as tensors of ``dtype`` (floats); the folder's
+    files are verified first (``verify=False`` skips it, for a folder verified already)."""
 
-    def __init__(self, root, split="train", label: str = "global", dtype: torch.dtype = torch.float32):
+    def __init__(self, root, split="train", label: str = "global", dtype: torch.dtype = torch.float32,
+                 verify: bool = True):
         if label not in LABELS:
             raise ConfigError(f"label={label!r}: expected one of {', '.join(LABELS)}")
         self.folder = ExportedFolder(root)
+        if verify:  # the files checked against every record of the export before any is read
+            self.folder.verify()
         self.dims = self.folder.dims
         smp = self.folder.frame("samples", split)
         rows = _label_rows(self.folder.frame("solutions", split), label).reindex(smp["sample"])

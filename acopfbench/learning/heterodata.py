@@ -38,8 +38,9 @@ EDGE_FEATURES = {"ac_line": 9, "transformer": 11}
 
 
 def _network(folder: ExportedFolder):
+    """The folder's network, read only from a plain file inside it (:meth:`ExportedFolder.network_path`)."""
     from acopfbench.grid.network import read_network
-    return read_network(folder.root / folder.info["network"]["file"])
+    return read_network(folder.network_path())
 
 
 def branch_flows(net, vm: np.ndarray, va: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -92,9 +93,12 @@ def to_heterodata(root, sample: int, branch: int | None = None, folder: Exported
                   net=None):
     """The ``HeteroData`` of ``sample``'s label in the exported folder ``root``: its global label,
     or the solution of ``branch`` (any status; NaN targets where the solve returned none).
-    ``folder`` and ``net`` may be given to reuse them over many samples."""
+    ``folder`` and ``net`` may be given to reuse them over many samples; a folder opened here is
+    verified first (:meth:`ExportedFolder.verify`)."""
     from torch_geometric.data import HeteroData
-    folder = folder or ExportedFolder(root)
+    if folder is None:
+        folder = ExportedFolder(root)
+        folder.verify()
     net = net if net is not None else _network(folder)
     smp = folder.frame("samples")
     s = smp[smp["sample"] == sample].iloc[0]
