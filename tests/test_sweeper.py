@@ -28,8 +28,10 @@ PAPER_GRID = ({("22", m, lf) for m in ("lagrangian", "baker2020") for lf in (0.0
               | {("39", m, 0.0) for m in ("lagrangian", "lagrangian_relabel", "random", "flat")})
 
 
-def compose_sweep(tmp_path: Path, overrides: list[str]) -> list[Path]:
-    """Run the multirun ``overrides`` through Hydra with a task that does nothing; the job dirs."""
+def compose_sweep(tmp_path: Path, overrides: list[str], callback: bool = False) -> list[Path]:
+    """Run the multirun ``overrides`` through Hydra with a task that does nothing; the job dirs.
+    ``callback``: with acopfbench's sweep callback (tracking off), which writes the sweep's plan
+    and summary."""
     seen = []
 
     def task(cfg):
@@ -45,7 +47,8 @@ def compose_sweep(tmp_path: Path, overrides: list[str]) -> list[Path]:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             GlobalHydra.instance().hydra.multirun(
                 config_name="config", task_function=task,
-                overrides=[*overrides, f"hydra.sweep.dir={sweep}", "~hydra.callbacks.sweep_tracking",
+                overrides=[*overrides, f"hydra.sweep.dir={sweep}",
+                           *(["tracking.enabled=false"] if callback else ["~hydra.callbacks.sweep_tracking"]),
                            "hydra/job_logging=disabled", "hydra/hydra_logging=disabled"])
     finally:
         root.setLevel(saved[0])
@@ -140,3 +143,23 @@ def test_point_overrides_and_selection():
     assert point_overrides(grid[1]) == ["case=118", "method=baker2020", "local_frac=0.75"]
     assert [i for i, _ in select_points(grid, {"local_frac": ["0.75"]})] == [1]
     assert [i for i, _ in select_points(grid, {"case": ["22", "118"], "grid_point": ["0"]})] == [0]
+
+
+@pytest.mark.parametrize("overrides", [["experiment=paper", "grid_point=10", "seed=0,1"],
+                                       ["method=flat,random", "data.n_samples=40"]],
+                         ids=["grid", "basic"])
+def test_the_sweeps_plan_is_the_jobs_hydra_launches(tmp_path, overrides):
+    """The plan written as the sweep starts (acopfbench/tracking/sweep_jobs.py, the jobs that the
+    summary lists NOT_STARTED until they run) holds every job's overrides as Hydra's launcher gets
+    them, in order, for the grid sweeper and for the basic sweeper."""
+    import json
+
+    from acopfbench.tracking.sweep_jobs import PLAN_FILE
+    jobs = compose_sweep(tmp_path, overrides, callback=True)
+    plan = json.loads((tmp_path / "sweep" / PLAN_FILE).read_text())["jobs"]
+    assert len(plan) == len(jobs) == 2
+    for job, planned in zip(jobs, plan):
+        cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+        assert planned["overrides"] == list(OmegaConf.load(job / ".hydra" / "overrides.yaml"))
+        assert (planned["case"], planned["method"], planned["seed"]) == (cfg.case, cfg.method.name, cfg.seed)
+        assert planned["local_frac"] == cfg.local_frac

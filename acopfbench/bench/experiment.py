@@ -27,10 +27,10 @@ from acopfbench.bench.run_data import case_settings, dataset_spec, get_dataset, 
 from acopfbench.data.trainset import training_set
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, get_method
-from acopfbench.bench.contract import calling, check_prediction, describe, inputs_only, method_params, no_ipopt
+from acopfbench.bench.contract import TimeLimit, calling, check_prediction, describe, inputs_only, method_params, no_ipopt
 from acopfbench.bench.metrics import compute
 from acopfbench.learning.models import History
-from acopfbench.core.progress import emit_metrics
+from acopfbench.core.progress import emit_metrics, still_running
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +82,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                   ipopt_options=dict(cfg.solver.ipopt or {}))
     method = calling(name, "its constructor", cls, params, ctx)
     method.name = name  # the run's name for it (a plugin's class may not set one)
-    info, pred, train_time, predict_wall = fit_predict(method, name, ts)
+    info, pred, train_time, predict_wall = fit_predict(method, name, ts, timeout_s=cfg.method.get("timeout_s"))
     df = evaluate(method, ts.test, ctx, pred, baselines=tuple(cfg.solver.baselines), progress=progress)
     summary = ds.summary()
     metrics = _run_metrics(compute(df, method.kind), info, {
@@ -97,17 +97,25 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                "dataset_key": ds.meta.get("key", spec.key()), "dataset_path": ds.path,
                "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
-               "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"]["variation"]}
+               "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"].get("variation"),
+               "sampler": ds.meta["content"]["sampler"],
+               "samples_infeasible": int((ds.samples.get("status", pd.Series(dtype=str)) == "infeasible").sum()),
+               "samples_multiple_optima": int((ds.samples.n_ok >= 2).sum())}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)
 
 
-def fit_predict(method: Method, name: str, ts) -> tuple[dict, object, float, float]:
+def fit_predict(method: Method, name: str, ts, timeout_s: float | None = None) -> tuple[dict, object, float, float]:
     """``fit`` on the training set, then ``predict`` on the test loads (without their labels and
     without IPOPT, unless the method is an oracle), each under the contract's checks
-    (:mod:`acopfbench.bench.contract`): (training info, prediction, training s, predict's wall s)."""
+    (:mod:`acopfbench.bench.contract`), the two together within ``timeout_s`` seconds
+    (``method.timeout_s``; None: no limit), each logging that it is still running every
+    ``ACOPFBENCH_PROGRESS_INTERVAL`` seconds: (training info, prediction, training s, predict's wall s)."""
+    limit = TimeLimit(name, timeout_s)
+    note = "" if timeout_s is None else f" (method.timeout_s={float(timeout_s):g} s for fit and predict)"
     t0 = time.perf_counter()
-    info = calling(name, "fit", method.fit, ts.train)
+    with still_running(f"fit {name}", log, note=note):
+        info = calling(name, "fit", method.fit, ts.train, limit=limit)
     info = {} if info is None else info
     if not isinstance(info, dict):
         from acopfbench.core.errors import MethodContractError
@@ -118,7 +126,8 @@ def fit_predict(method: Method, name: str, ts) -> tuple[dict, object, float, flo
     test = ts.test if method.oracle else inputs_only(ts.test)
     t0 = time.perf_counter()
     with contextlib.nullcontext() if method.oracle else no_ipopt(name, "predict"):
-        pred = calling(name, "predict", method.predict, test)
+        with still_running(f"predict {name}", log, note=note):
+            pred = calling(name, "predict", method.predict, test, limit=limit)
     predict_wall = time.perf_counter() - t0
     check_prediction(name, pred, len(ts.test), method.ctx.acopf)
     return info, pred, train_time, predict_wall

@@ -1,13 +1,21 @@
 """One tracked job: the MLflow run around :func:`acopfbench.bench.experiment.run_job`, and how it ends.
 
 * finished: FINISHED, with the run's context as params, its metrics and every artifact;
-* an :class:`~acopfbench.core.errors.InputError` (bad case, setting, damaged cache): FAILED (traceback
-  in ``error.txt``) and one line on stderr; a single run re-raises it (the entry point exits with
-  status 2), in a multirun the sweep goes on;
-* any other error: FAILED; a single run re-raises (Hydra prints it), a multirun goes on;
+* an :class:`~acopfbench.core.errors.InputError` (bad case, setting, damaged cache; a method's own
+  failure, :class:`~acopfbench.core.errors.MethodError`, ``sys.exit`` and a KeyboardInterrupt
+  without a signal in its code included): FAILED (traceback in ``error.txt``) and one line on
+  stderr; a single run re-raises it (the entry point exits with status 2), in a multirun the sweep
+  goes on;
+* any other error: FAILED; a single run re-raises (Hydra prints it), a multirun goes on (so does a
+  ``SystemExit`` outside the method's code: FAILED, never an exit of the sweep);
 * SIGINT (Ctrl-C) or SIGTERM (a scheduler): KILLED, with what was finished kept in the run
-  directory (``interrupted.txt`` says where it stopped) and logged as artifacts; exit status 130
-  or 143 (:func:`acopfbench.app.cli.run_entry`).
+  directory (``interrupted.txt`` says where it stopped, ``config.yaml`` is written before MLflow is
+  opened) and logged as artifacts; exit status 130 or 143 (:func:`acopfbench.app.cli.run_entry`).
+
+The run directory's status record (``status.json``, :mod:`acopfbench.tracking.sweep_jobs`) is
+written together with the MLflow run's status, so that a sweep's summary says what MLflow says; a
+run that starts in a directory holding an earlier run's results removes them first
+(:data:`RESULT_FILES`), so that a failed run leaves no stale ``metrics.json``.
 """
 
 from __future__ import annotations
@@ -25,14 +33,22 @@ from typing import Callable
 
 from omegaconf import OmegaConf
 
-from acopfbench.core.progress import Interrupted, check_interrupt, install_signal_handlers, metric_sink, signal_received
+from acopfbench.core.progress import (Interrupted, check_interrupt, install_signal_handlers, metric_sink,
+                                     signal_received, signals_deferred)
 from acopfbench.tracking.provenance import environment, standard_tags
+from acopfbench.tracking.sweep_jobs import STATUS_FILE, sweep_token, write_status
 from acopfbench.tracking.tracker import Tracker, flatten, parent_run_id
 
 log = logging.getLogger("acopfbench")
 
 #: The metrics shown in the one line a finished run prints.
 SHOWN = ("cost_ratio_mean", "global_rate", "convergence_rate", "speedup_vs_random_mean", "pf_cost_ratio_mean")
+
+#: What a run writes into its run directory as its results (and its end): removed when a run starts
+#: in a directory that holds them from an earlier run (a reused ``hydra.run.dir``, a sweep rerun in
+#: its own folder), so that nothing there describes another run.
+RESULT_FILES = ("metrics.json", "context.json", "instances.parquet", "curves.csv", "weights.pt", "error.txt",
+                "interrupted.txt", STATUS_FILE)
 
 
 def case_label(case: str) -> str:
@@ -55,11 +71,13 @@ def run_name(cfg) -> str:
 
 def config_hash(cfg) -> str:
     """A digest of the run's resolved configuration, without the keys that do not change its results
-    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``): equal for a rerun of the same job."""
+    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``, ``method.timeout_s``): equal for a
+    rerun of the same job."""
     c = OmegaConf.to_container(cfg, resolve=True)
     for k in ("tracking", "parallel", "progress"):
         c.pop(k, None)
     (c.get("data") or {}).pop("cache_dir", None)
+    (c.get("method") or {}).pop("timeout_s", None)  # a limit, not a setting: a finished run's results are the same
     return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:20]
 
 
@@ -75,6 +93,44 @@ def finished_before(tr: Tracker, digest: str):
     return runs[0] if runs else None
 
 
+class _Job:
+    """One job's run as it goes: its tracker (None until MLflow is opened), run directory and
+    sweep token, and whether its end is recorded."""
+
+    def __init__(self, run_dir: Path, sweep: str | None):
+        self.tr: Tracker | None = None
+        self.run_dir, self.sweep = run_dir, sweep
+        self.ended = False
+
+    def status(self, status: str, reason: str | None = None, metrics: dict | None = None, **extra) -> None:
+        write_status(self.run_dir, status, reason=reason, run_id=self.tr.run_id if self.tr else None,
+                     sweep=self.sweep, metrics=metrics, **extra)
+
+    def end(self, status: str, reason: str | None = None, metrics: dict | None = None) -> None:
+        """The status record and the MLflow run's status, written together (a signal meanwhile is
+        held until both are)."""
+        if self.tr is not None:
+            self.tr.flush()
+        with signals_deferred():
+            self.status(status, reason, metrics)
+            if self.tr is not None:
+                self.tr.end(status)
+            self.ended = True
+
+
+def clear_results(run_dir: Path) -> list[str]:
+    """Remove an earlier run's results (:data:`RESULT_FILES`) from ``run_dir``; the names removed."""
+    gone = []
+    for name in RESULT_FILES:
+        f = run_dir / name
+        if f.is_file():
+            f.unlink()
+            gone.append(name)
+    if gone:
+        log.info("run directory %s held an earlier run's results: removed %s", run_dir, ", ".join(gone))
+    return gone
+
+
 def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Callable[[], None] = lambda: None,
                 overrides: list[str] | None = None):
     """Run ``work()`` (-> :class:`~acopfbench.bench.experiment.RunOutcome`) as one MLflow run: ``check()``
@@ -85,23 +141,37 @@ def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Calla
     ``overrides``: the job's command-line overrides (tag ``acopfbench.overrides``)."""
     install_signal_handlers()
     name = run_name(cfg)
-    tr = Tracker(cfg.tracking.enabled, cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.artifact_location)
-    digest = config_hash(cfg)
-    done = finished_before(tr, digest) if cfg.tracking.get("skip_finished") else None
-    if done is not None:
-        print(f"[acopfbench] {name}: skipped, finished before as run {done.info.run_id} (tracking.skip_finished=true)")
-        return dict(done.data.metrics)
-    log.info("run %s: case=%s method=%s local_frac=%s seed=%s; run directory %s", name, cfg.case, cfg.method.name,
-             cfg.local_frac, cfg.seed, run_dir)
-    tags = {**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job", "acopfbench.config_hash": digest}
-    if overrides is not None:
-        tags["acopfbench.overrides"] = " ".join(overrides)
-    tr.start(run_name=name, tags=tags, parent_id=parent_run_id())
-    if tr.run_id:
-        log.info("tracked in MLflow at %s: experiment %r, run %s", cfg.tracking.uri, cfg.tracking.experiment,
-                 tr.run_id)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    job = _Job(run_dir, sweep_token() if multirun else None)
+    # before MLflow is opened: a signal during its set-up still leaves the config (and interrupted.txt)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     try:
+        job.tr = tr = Tracker(cfg.tracking.enabled, cfg.tracking.uri, cfg.tracking.experiment,
+                              cfg.tracking.artifact_location)
+        digest = config_hash(cfg)
+        done = finished_before(tr, digest) if cfg.tracking.get("skip_finished") else None
+        if done is not None:
+            print(f"[acopfbench] {name}: skipped, finished before as run {done.info.run_id} "
+                  "(tracking.skip_finished=true)")
+            write_status(run_dir, "FINISHED", reason=f"skipped: finished before as run {done.info.run_id}",
+                         run_id=done.info.run_id, sweep=job.sweep, metrics=dict(done.data.metrics), skipped=True)
+            job.ended = True
+            return dict(done.data.metrics)
+        clear_results(run_dir)
+        job.status("RUNNING")
+        log.info("run %s: case=%s method=%s local_frac=%s seed=%s; run directory %s", name, cfg.case, cfg.method.name,
+                 cfg.local_frac, cfg.seed, run_dir)
+        tags = {**standard_tags(cfg), "run_dir": str(run_dir), "acopfbench.kind": "job", "acopfbench.config_hash": digest}
+        if overrides is not None:
+            tags["acopfbench.overrides"] = " ".join(overrides)
+        with signals_deferred():  # the run created and its id kept (and recorded), or neither
+            tr.start(run_name=name, tags=tags, parent_id=parent_run_id())
+            if tr.run_id:
+                job.status("RUNNING")
+        if tr.run_id:
+            log.info("tracked in MLflow at %s: experiment %r, run %s", cfg.tracking.uri, cfg.tracking.experiment,
+                     tr.run_id)
         with metric_sink(tr.sink):
             check()
             resolved = OmegaConf.to_container(cfg, resolve=True)
@@ -109,9 +179,9 @@ def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Calla
                            **method_provenance(str(cfg.method.name)), **environment()})
             outcome = work()
             check_interrupt()  # a signal swallowed by the last solve
+            _finished(job, name, run_dir, cfg, outcome)
     except BaseException as exc:
-        return _failed(exc, tr, name, run_dir, multirun)
-    _finished(tr, name, run_dir, cfg, outcome)
+        return _failed(exc, job, name, run_dir, multirun)
     return outcome.metrics
 
 
@@ -123,44 +193,58 @@ def method_provenance(name: str) -> dict:
     return {"method_package": pkg, "method_package_version": ver}
 
 
-def _finished(tr: Tracker, name: str, run_dir: Path, cfg, outcome) -> None:
+def _finished(job: _Job, name: str, run_dir: Path, cfg, outcome) -> None:
+    tr = job.tr
     metrics, ctx = outcome.metrics, outcome.context
     tr.log_params({"method": cfg.method.name, "dataset_key": ctx["dataset_key"],
                    "network_fingerprint": ctx["network_fingerprint"], "package_version": ctx["package_version"],
                    "n_samples": ctx["n_samples"], "variation": ctx["variation"], "network": ctx["case"],
+                   "sampler": ctx["sampler"]["kind"], "samples_infeasible": ctx["samples_infeasible"],
+                   "samples_multiple_optima": ctx["samples_multiple_optima"],
+                   **{f"sampler.{k}": v for k, v in ctx["sampler"].items() if k != "kind"},
                    **{f"ipopt.{k}": v for k, v in ctx["ipopt_options"].items()}})
     tr.set_tag("network", ctx["case"])
     tr.log_metrics(metrics)
     tr.log_artifacts(run_dir)
-    tr.end("FINISHED")
+    job.end("FINISHED", metrics=metrics)
     log.info("run %s metrics: %s", name, ", ".join(f"{k}={v:.6g}" for k, v in sorted(metrics.items())
                                                    if isinstance(v, float)))
     shown = ", ".join(f"{k}={metrics[k]:.4g}" for k in SHOWN if isinstance(metrics.get(k), float))
     print(f"[acopfbench] {name}: {shown}  ->  {run_dir}")
 
 
-def _failed(exc: BaseException, tr: Tracker, name: str, run_dir: Path, multirun: bool):
-    """End the run KILLED (a signal: re-raised) or FAILED (None in a multirun, else re-raised)."""
+def _failed(exc: BaseException, job: _Job, name: str, run_dir: Path, multirun: bool):
+    """End the run KILLED (a signal: re-raised) or FAILED (None in a multirun, else re-raised); a
+    run already ended (a signal just after its end was recorded) is left as it is."""
+    tr = job.tr
     signum = exc.signum if isinstance(exc, Interrupted) else signal_received()
     if isinstance(exc, KeyboardInterrupt) or signum is not None:
         signum = signum or signal.SIGINT
         sig = signal.Signals(signum).name
-        (run_dir / "interrupted.txt").write_text(f"interrupted by {sig} at {time.strftime('%Y-%m-%dT%H:%M:%S')}"
-                                                 f"\n\n{traceback.format_exc()}")
-        log.warning("run %s interrupted by %s: ending it as KILLED (run directory %s)", name, sig, run_dir)
-        tr.set_tag("acopfbench.interrupted", sig)
-        tr.log_artifacts(run_dir)
-        tr.end("KILLED")
+        if not job.ended:
+            (run_dir / "interrupted.txt").write_text(f"interrupted by {sig} at {time.strftime('%Y-%m-%dT%H:%M:%S')}"
+                                                     f"\n\n{traceback.format_exc()}")
+            log.warning("run %s interrupted by %s: ending it as KILLED (run directory %s)", name, sig, run_dir)
+            if tr is not None:
+                tr.set_tag("acopfbench.interrupted", sig)
+                tr.log_artifacts(run_dir)
+            job.end("KILLED", reason=f"interrupted by {sig}")
         if isinstance(exc, KeyboardInterrupt):
             raise
         raise Interrupted(signum) from exc  # a signal that surfaced as another error (inside IPOPT)
+    if job.ended:
+        raise
+    reason = " ".join(f"{type(exc).__name__}: {exc}".split())
     (run_dir / "error.txt").write_text(traceback.format_exc())
-    tr.set_tag("error", f"{type(exc).__name__}: {exc}"[:5000])
-    tr.log_artifacts(run_dir)
-    tr.end("FAILED")
+    if tr is not None:
+        tr.set_tag("error", f"{type(exc).__name__}: {exc}"[:5000])
+        tr.log_artifacts(run_dir)
+    job.end("FAILED", reason=reason[:2000])
     log.error("run %s FAILED: %s: %s", name, type(exc).__name__, exc)
     print(f"[acopfbench] run {name} FAILED: {type(exc).__name__}: {exc} (see {run_dir / 'error.txt'})",
           file=sys.stderr)
-    if multirun and isinstance(exc, Exception):
-        return None
+    if multirun and isinstance(exc, (Exception, SystemExit)):
+        return None  # the sweep goes on (a SystemExit here would end it, with status 0)
+    if isinstance(exc, SystemExit):  # outside the method's code (the method's is a MethodError)
+        raise RuntimeError(f"run {name}: SystemExit({exc.code!r}) raised outside the method's code") from exc
     raise

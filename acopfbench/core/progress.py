@@ -11,7 +11,10 @@ works.  A long step reports its progress through :class:`Progress`:
 
 SIGINT and SIGTERM, once :func:`install_signal_handlers` ran, raise :class:`Interrupted` (a
 KeyboardInterrupt) in the main thread, and again at the next :meth:`Progress.update` where a
-library swallowed it.
+library swallowed it; inside :func:`signals_deferred` they are held until the block ends (steps
+that must not be split: a run created and its id kept, a status written in two places).  A long
+step that counts nothing (a method's ``predict``) logs that it is still running
+(:func:`still_running`).
 
 Metrics produced during a run (training losses per epoch, the times of the stages) go to
 :func:`emit_metrics`; the tracker of the run registers itself with :func:`metric_sink` and sends
@@ -74,6 +77,8 @@ class Interrupted(KeyboardInterrupt):
 
 
 _SIGNAL_RECEIVED: list[int] = []
+# depth of signals_deferred blocks; whether the first signal was raised (not only recorded)
+_DEFER = {"depth": 0, "raised": False}
 
 
 def signal_received() -> int | None:
@@ -84,12 +89,39 @@ def signal_received() -> int | None:
 def _on_signal(signum, frame):
     first = not _SIGNAL_RECEIVED
     _SIGNAL_RECEIVED.append(signum)
-    if first:
-        raise Interrupted(signum)
     # a second signal while the first is being handled (the run being ended as KILLED): ignored,
     # so that the record is completed; a third one ends the process at once
     if len(_SIGNAL_RECEIVED) >= 3:
         os._exit(128 + int(signum))
+    if first and not _DEFER["depth"]:
+        _DEFER["raised"] = True
+        raise Interrupted(signum)
+
+
+def signals_handled() -> bool:
+    """Whether this process's SIGINT handler is :func:`install_signal_handlers`' (then every real
+    SIGINT or SIGTERM is recorded, :func:`signal_received`, and a KeyboardInterrupt raised while
+    none was received came from code, not from a signal)."""
+    try:
+        return signal.getsignal(signal.SIGINT) is _on_signal
+    except (ValueError, AttributeError):
+        return False
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """Inside the block SIGINT and SIGTERM are recorded but not raised; the first one is raised
+    (:class:`Interrupted`) when the block ends without an error, unless it was raised already.  For
+    a few steps that must not be split by a signal (an MLflow run created and its id kept; a job's
+    status written to its run directory and to MLflow); a third signal still ends the process."""
+    _DEFER["depth"] += 1
+    try:
+        yield
+    finally:
+        _DEFER["depth"] -= 1
+    if not _DEFER["depth"] and _SIGNAL_RECEIVED and not _DEFER["raised"]:
+        _DEFER["raised"] = True
+        raise Interrupted(_SIGNAL_RECEIVED[0])
 
 
 def check_interrupt() -> None:
@@ -199,6 +231,29 @@ class Progress:
 
 def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+@contextlib.contextmanager
+def still_running(desc: str, logger: logging.Logger | None = None, interval: float | None = None, note: str = ""):
+    """A step that reports no progress of its own (a method's ``fit`` or ``predict``): a log line
+    ``<desc>: still running, elapsed <time><note>`` every ``interval`` seconds (default
+    :data:`INTERVAL_S`; 0: none) while the block runs, from a timer thread."""
+    lg = logger or log
+    every = INTERVAL_S if interval is None else float(interval)
+    stop = threading.Event()
+    t0 = time.perf_counter()
+
+    def beat() -> None:
+        while not stop.wait(every):
+            lg.info("%s: still running, elapsed %s%s", desc, _duration(time.perf_counter() - t0), note)
+
+    thread = threading.Thread(target=beat, name=f"running:{desc}", daemon=True) if every > 0 else None
+    if thread is not None:
+        thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
 
 
 # ------------------------------------------------------------------------------------------------

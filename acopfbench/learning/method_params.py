@@ -41,8 +41,12 @@ PARAMS: dict[str, dict] = {
                    "batch_size": partial(checks.integer, lo=1)},
 }
 
-#: Settings every method's group may carry (a plugin's own parameters, checked by its class).
-COMMON = ("params",)
+#: Settings every method's group may carry: a plugin's own parameters (checked by its class) and
+#: the harness's time limit on fit and predict (:data:`COMMON_CHECKS`).
+COMMON = ("params", "timeout_s")
+
+#: The checks of the :data:`COMMON` settings that have one.
+COMMON_CHECKS = {"timeout_s": partial(checks.number, lo=0, lo_open=True, none_ok=True)}
 
 
 class UnknownMethodError(ConfigError):
@@ -104,5 +108,7 @@ def check_params(name: str, params: Mapping, key: str = "method") -> None:
 
 def check_method(params: Mapping) -> None:
     """Refuse a ``method`` group no method can run: an unknown ``method.name``, a setting the
-    method does not read, or a bad value."""
+    method does not read, or a bad value (``method.timeout_s`` a number > 0 or null, any method)."""
+    for k, check in COMMON_CHECKS.items():
+        check(f"method.{k}", params.get(k))
     check_params(params.get("name"), params)

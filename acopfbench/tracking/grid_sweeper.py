@@ -81,6 +81,59 @@ def select_points(grid: list[dict], filters: dict[str, list[str]]) -> list[tuple
     return chosen
 
 
+def job_overrides(config, arguments: list[str], params: dict | None, parser) -> list[list[str]]:
+    """Every job's overrides, in launch order, of the sweep of ``config`` with the command-line
+    ``arguments`` and the sweeper's ``params`` (``hydra.sweeper.params``): the grid's selected points
+    crossed with the other sweeps, or, without a grid, Hydra's basic sweeper's product
+    (:meth:`BasicSweeper.split_arguments`).  ``parser``: Hydra's override parser."""
+    params_conf = [f"{k}={v}" for k, v in (params or {}).items()]
+    grid = config.get("grid")
+    grid = OmegaConf.to_container(grid, resolve=True) if OmegaConf.is_config(grid) else list(grid or [])
+    if not grid:
+        return BasicSweeper.split_arguments(parser.parse_overrides(params_conf + list(arguments)), None)[0]
+    keys = {k for p in grid for k in p} | {GRID_INDEX_KEY}
+    filters: dict[str, list[str]] = {}
+    rest: list[str] = []
+    for arg, ov in zip(arguments, parser.parse_overrides(arguments)):
+        key = ov.get_key_element()
+        if key in keys:
+            filters[key] = (list(ov.sweep_string_iterator()) if ov.is_sweep_override()
+                            else [ov.get_value_element_as_str()])
+        else:
+            rest.append(arg)
+    points = select_points(grid, filters)
+    if not points:
+        asked = " ".join(f"{k}={','.join(v)}" for k, v in filters.items())
+        raise ConfigError(f"no point of the grid matches {asked}; "
+                          f"the grid has {len(grid)} points over {', '.join(sorted(keys - {GRID_INDEX_KEY}))}")
+    # the other overrides (and hydra.sweeper.params) as the basic sweeper would cross them
+    others = BasicSweeper.split_arguments(parser.parse_overrides(params_conf + rest), None)[0] or [[]]
+    return [point_overrides(p) + list(o) for (_, p), o in itertools.product(points, others)]
+
+
+#: The sweepers whose jobs :func:`plan_jobs` knows (Hydra's basic sweeper and this one).
+PLANNED_SWEEPERS = ("hydra._internal.core_plugins.basic_sweeper.BasicSweeper",
+                    "hydra_plugins.acopfbench_sweeper.GridSweeper", "acopfbench.tracking.grid_sweeper.GridSweeper")
+
+
+def plan_jobs(config) -> list[list[str]] | None:
+    """The jobs a multirun of ``config`` (its ``hydra.overrides.task``, ``hydra.sweeper``) will
+    launch, as :func:`job_overrides` gives them to the sweeper, known before the sweeper starts;
+    None for another sweeper or a sweep that cannot be expanded without Hydra's config loader
+    (``glob(...)``)."""
+    try:
+        sweeper = config.hydra.get("sweeper") or {}
+        if str(sweeper.get("_target_")) not in PLANNED_SWEEPERS:
+            return None
+        params = sweeper.get("params")
+        params = OmegaConf.to_container(params, resolve=False) if OmegaConf.is_config(params) else dict(params or {})
+        arguments = list(OmegaConf.to_container(config.hydra.overrides.task, resolve=False))
+        return job_overrides(config, arguments, params, OverridesParser.create())
+    except Exception:  # the sweeper itself reports what it cannot expand
+        log.debug("the jobs of this sweep are not known before it starts", exc_info=True)
+        return None
+
+
 class GridSweeper(BasicSweeper):
     """Hydra's basic sweeper, plus the grid of ``grid`` (see the module's docstring)."""
 
@@ -97,30 +150,11 @@ class GridSweeper(BasicSweeper):
         self.launcher = None
 
     def sweep(self, arguments: List[str]) -> Any:
-        grid = OmegaConf.to_container(self.config.get("grid") or [], resolve=True)
-        if not grid:
+        if not (self.config.get("grid") or []):
             return super().sweep(arguments)
-        keys = {k for p in grid for k in p} | {GRID_INDEX_KEY}
         parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
-        filters: dict[str, list[str]] = {}
-        rest: list[str] = []
-        for arg, ov in zip(arguments, parser.parse_overrides(arguments)):
-            key = ov.get_key_element()
-            if key in keys:
-                filters[key] = (list(ov.sweep_string_iterator()) if ov.is_sweep_override()
-                                else [ov.get_value_element_as_str()])
-            else:
-                rest.append(arg)
-        points = select_points(grid, filters)
-        if not points:
-            asked = " ".join(f"{k}={','.join(v)}" for k, v in filters.items())
-            raise ConfigError(f"no point of the grid matches {asked}; "
-                              f"the grid has {len(grid)} points over {', '.join(sorted(keys - {GRID_INDEX_KEY}))}")
-        # the other overrides (and hydra.sweeper.params) as the basic sweeper would cross them
-        others = self.split_arguments(parser.parse_overrides(self._parse_config() + rest), None)[0] or [[]]
-        jobs = [point_overrides(p) + list(o) for (_, p), o in itertools.product(points, others)]
-        log.info("grid sweep: %d points of %d x %d other combinations = %d jobs", len(points), len(grid),
-                 len(others), len(jobs))
+        jobs = job_overrides(self.config, arguments, self.params, parser)
+        log.info("grid sweep: %d jobs of a grid of %d points", len(jobs), len(self.config.grid))
         chunks = [jobs] if not self.max_batch_size else list(self.split_overrides_to_chunks(jobs, self.max_batch_size))
         self.overrides = chunks
         sweep_dir = Path(self.config.hydra.sweep.dir)

@@ -2,6 +2,9 @@
 installed for a test by :func:`tests.conftest.fake_install` under the distribution name
 ``acopfbench-broken`` 0.3.0."""
 
+import sys
+import time
+
 import numpy as np
 
 from acopfbench.learning.methods.base import Method, Prediction
@@ -74,5 +77,53 @@ class WithParams(_Flat):
         return {"k": float(self.params["k"])}
 
 
+class Exits(_Flat):
+    """Calls sys.exit in fit (as argparse or a library might): ``params.code`` (0 by default)."""
+
+    param_defaults = {"code": 0}
+
+    def fit(self, train):
+        sys.exit(self.params["code"])
+
+
+class Interrupts(_Flat):
+    """Raises KeyboardInterrupt in predict, without any signal."""
+
+    def predict(self, test):
+        raise KeyboardInterrupt
+
+
+class Sleeps(_Flat):
+    """Sleeps ``params.fit_s`` in fit and ``params.predict_s`` in predict, in short naps (a
+    Python-level hang when the time is large); ``params.swallow``: catches every exception while it
+    sleeps (a method that retries whatever happens)."""
+
+    param_defaults = {"fit_s": 0.0, "predict_s": 0.0, "swallow": False}
+
+    def _sleep(self, seconds):
+        t_end = time.monotonic() + float(seconds)
+        while time.monotonic() < t_end:
+            try:
+                time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
+            except Exception:
+                if not self.params["swallow"]:
+                    raise
+
+    def fit(self, train):
+        self._sleep(self.params["fit_s"])
+
+    def predict(self, test):
+        self._sleep(self.params["predict_s"])
+        return super().predict(test)
+
+
+class Hangs(Sleeps):
+    """Hangs in fit (a Python-level hang: short sleeps for 60 s, far past any limit a test sets,
+    so that a test of a limit that does not hold fails instead of waiting for ever)."""
+
+    param_defaults = {"fit_s": 60.0, "predict_s": 0.0, "swallow": False}
+
+
 ENTRY_POINTS = {"wrong_shape": "WrongShape", "too_few": "TooFew", "nan_start": "NaNStart", "raises": "Raises",
-                "calls_ipopt": "CallsIpopt", "reads_labels": "ReadsLabels", "with_params": "WithParams"}
+                "calls_ipopt": "CallsIpopt", "reads_labels": "ReadsLabels", "with_params": "WithParams",
+                "exits": "Exits", "interrupts": "Interrupts", "sleeps": "Sleeps", "hangs": "Hangs"}
