@@ -5,7 +5,8 @@ made or not).  Writes ``benchmarks/RESULTS_bad_input.md``.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/probes_bad_input.py [--slow] [--only NAME ...]
 
-``--slow`` adds the probes that build a dataset first (a sweep with a failing job, the WB2
+The prepared probes (an export made once and copied, forged or refused; the test plugin
+``acopfbench-broken`` on PYTHONPATH) run by default. ``--slow`` adds the probes that build a dataset first (a sweep with a failing job, the WB2
 ``lagrangian_relabel`` run; the latter needs ``$ACOPFBENCH_CASES``, default ``../shared/cases``).
 The settings probes run on the 118-bus case with an empty dataset cache: their time is the time
 to the error (target under 10 s).
@@ -88,6 +89,82 @@ PROBES.update({
     "store path is a folder (report)": ("acopfbench-report", ["tracking.uri=sqlite:///{d}"]),
 })
 
+#: Probes that need a prepared folder (an export, a plugin): name -> (script, arguments, setup);
+#: ``setup(d, root)`` prepares the probe folder ``d``; ``{export}`` is the shared 22-bus export.
+PREPARED = {}
+
+
+def _shared_export(root: Path) -> Path:
+    """A 22-bus export (60 loads) made once per probe session, for the probes to copy and alter."""
+    out = root / "export22"
+    if not out.exists():
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+        subprocess.run([sys.executable, "-c", "import sys; from acopfbench.app.export import main; sys.exit(main())",
+                        "case=22", "data.n_samples=60", f"data.cache_dir={root / 'datasets-shared'}",
+                        f"export.dir={out}", f"hydra.run.dir={root / 'export-run'}"], env=env, check=True,
+                       capture_output=True)
+    return out
+
+
+def _copy_export(d: Path, root: Path, name: str = "ds") -> Path:
+    import shutil
+    dst = d / name
+    shutil.copytree(_shared_export(root), dst)
+    return dst
+
+
+def _resum(folder: Path) -> None:
+    """Recompute SHA256SUMS (as a careless forger would), nothing else."""
+    import hashlib
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and p.name != "SHA256SUMS")
+    (folder / "SHA256SUMS").write_text("".join(f"{hashlib.sha256(p.read_bytes()).hexdigest()}  "
+                                               f"{p.relative_to(folder).as_posix()}\n" for p in files))
+
+
+def _forge_pd(d: Path, root: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    folder = _copy_export(d, root)
+    f = sorted((folder / "samples").glob("train-*.parquet"))[0]
+    t = pq.read_table(f)
+    df = t.to_pandas()
+    df.at[0, "pd"] = df.at[0, "pd"] * 1.5
+    pq.write_table(pa.Table.from_pandas(df, schema=t.schema, preserve_index=False), f)
+    _resum(folder)
+
+
+def _notes_folder(d: Path, root: Path) -> None:
+    (d / "mine").mkdir()
+    (d / "mine" / "notes.txt").write_text("my notes\n")
+    (d / "mine" / "SHA256SUMS").write_text("0" * 64 + "  release.tar\n")
+
+
+def _plugin(d: Path, root: Path) -> None:
+    import ast
+    sys.path.insert(0, str(REPO))
+    from tests.conftest import BROKEN_PLUGIN, fake_install
+    src = (BROKEN_PLUGIN / "__init__.py").read_text()
+    eps = ast.literal_eval(src.split("ENTRY_POINTS = ", 1)[1].strip())
+    fake_install(d / "plugin", "acopfbench-broken", "0.3.0", BROKEN_PLUGIN,
+                 {k: f"acopfbench_broken:{v}" for k, v in eps.items()})
+
+
+PREPARED.update({
+    "export into a folder with notes.txt and its own SHA256SUMS": (
+        "acopfbench-export", ["case=22", "data.n_samples=60", "export.dir={d}/mine"], _notes_folder),
+    "case=39 with a case22loop export": ("acopfbench", ["case=39", "data.source={d}/ds"], _copy_export),
+    "data.source a file": ("acopfbench", ["data.source={d}/ds/dataset.json"], _copy_export),
+    "data.source_sha256 of another folder": ("acopfbench", ["data.source={d}/ds", "data.source_sha256=" + "0" * 64],
+                                             _copy_export),
+    "one pd x1.5, SHA256SUMS recomputed": ("acopfbench", ["method=flat", "data.source={d}/ds"], _forge_pd),
+    "check_labels.py on that folder": ("python", ["{d}/ds/check_labels.py", "{d}/ds"], _forge_pd),
+    "method.timeout_s=0": ("acopfbench", ["case=118", "method.timeout_s=0"], None),
+    "a plugin whose fit calls sys.exit(0)": ("acopfbench", ["method=exits", "case=22", "data.n_samples=40",
+                                                            "data.certificate=false"], _plugin),
+    "sweep exits,flat": ("acopfbench", ["-m", "method=exits,flat", "case=22", "data.n_samples=40",
+                                        "data.certificate=false"], _plugin),
+})
+
 SLOW = {
     "sweep case=22,nope": ("acopfbench", ["-m", "case=22,nope", "data.n_samples=40", "data.certificate=false",
                                           "model.max_epochs=3"]),
@@ -113,12 +190,14 @@ def _short(line: str, n: int = 400) -> str:
     return line if len(line) <= n else line[:n] + f" ... [{len(line)} characters]"
 
 
-def run_probe(name: str, script: str, args: list[str], root: Path) -> dict:
+def run_probe(name: str, script: str, args: list[str], root: Path, setup=None) -> dict:
     d = root / f"p{len(list(root.iterdir()))}"
     d.mkdir()
     write_files(d)
+    if setup is not None:
+        setup(d, root)
     args = [a.replace("{d}", str(d)) for a in args]
-    if script != "acopfbench-solve" and script != "acopfbench-discover":
+    if script not in ("acopfbench-solve", "acopfbench-discover", "python"):
         if not any(a.startswith("tracking.uri=") for a in args):
             args += [f"tracking.uri=sqlite:///{d / 'mlflow.db'}"]
         if script == "acopfbench-report":
@@ -127,12 +206,17 @@ def run_probe(name: str, script: str, args: list[str], root: Path) -> dict:
             args += ([] if any(a.startswith("data.cache_dir=") for a in args) else [f"data.cache_dir={d / 'datasets'}"])
             args += [f"hydra.run.dir={d / 'run'}",
                      f"hydra.sweep.dir={d / 'sweep'}"]
-    module, fn = TARGETS[script].split(":")
-    code = f"import sys; sys.argv[0] = {script!r}; from {module} import {fn}; sys.exit({fn}())"
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(REPO)] + ([str(d / "plugin")] if (d / "plugin").exists() else []))}
     env.pop("HYDRA_FULL_ERROR", None)
+    if script == "python":
+        argv = [sys.executable, *args]
+    else:
+        module, fn = TARGETS[script].split(":")
+        code = f"import sys; sys.argv[0] = {script!r}; from {module} import {fn}; sys.exit({fn}())"
+        argv = [sys.executable, "-c", code, *args]
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code, *args], cwd=d, env=env, capture_output=True, text=True)
+    p = subprocess.run(argv, cwd=d, env=env, capture_output=True, text=True)
     seconds = time.perf_counter() - t0
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     shown = [a if len(a) <= 80 else a[:60] + "...]" for a in args[:4]]
@@ -148,7 +232,7 @@ def run_probe(name: str, script: str, args: list[str], root: Path) -> dict:
     if (d / "sweep" / "summary.csv").exists():
         with open(d / "sweep" / "summary.csv") as f:
             row["first_line"] = lines[-1].replace(str(d) + "/", "") + "  [summary.csv: " + ", ".join(
-                f"{r['case']} {r['status']}" for r in csv.DictReader(f)) + "]"
+                f"{r['case']} {r.get('method', '')} {r['status']}".replace("  ", " ") for r in csv.DictReader(f)) + "]"
     return row
 
 
@@ -157,13 +241,14 @@ def main() -> None:
     ap.add_argument("--slow", action="store_true")
     ap.add_argument("--only", nargs="*")
     args = ap.parse_args()
-    probes = {**PROBES, **(SLOW if args.slow else {})}
+    probes = {**{k: (*v, None) for k, v in PROBES.items()}, **PREPARED,
+              **({k: (*v, None) for k, v in SLOW.items()} if args.slow else {})}
     if args.only:
         probes = {k: v for k, v in probes.items() if k in args.only}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (script, argv) in probes.items():
-            rows.append(run_probe(name, script, argv, Path(tmp)))
+        for name, (script, argv, setup) in probes.items():
+            rows.append(run_probe(name, script, argv, Path(tmp), setup))
             r = rows[-1]
             print(f"{name}: exit {r['exit']}, {r['stderr_lines']} line(s), {r['seconds']} s: {r['first_line'][:160]}",
                   flush=True)
