@@ -166,3 +166,17 @@ def test_sigterm_as_a_sweep_starts_ends_its_parent_killed_with_a_summary(tmp_pat
     else:
         assert [r.info.status for r in runs] == ["KILLED"]
         assert SUMMARY_FILE in {a.path for a in client.list_artifacts(runs[0].info.run_id)}
+
+
+def test_the_summary_names_the_network_a_job_ran(tmp_path):
+    """A job that took its network from an exported folder (``data.source``) writes its own
+    ``config.yaml`` after adopting it; the summary reads that, not Hydra's, written before."""
+    from acopfbench.tracking.sweep_jobs import write_status
+    from acopfbench.tracking.sweep_parent import sweep_summary
+    job = tmp_path / "0"
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "config.yaml").write_text("case: '22'\nmethod: {name: flat}\nlocal_frac: 0.0\nseed: 0\n")
+    (job / "config.yaml").write_text("case: WB5\nmethod: {name: flat}\nlocal_frac: 0.0\nseed: 0\n")
+    write_status(job, "FINISHED", metrics={"cost_ratio_mean": 1.0})
+    rows = sweep_summary(tmp_path)
+    assert list(rows["case"]) == ["WB5"] and list(rows["status"]) == ["FINISHED"]

@@ -253,7 +253,9 @@ def sweep_summary(sweep_dir: str | Path, unfinished: str = "RUNNING"):
         st = read_status(d)
         if st is not None and token is not None and st.get("sweep") != token:
             continue  # an earlier sweep's job: this sweep did not start it
-        cfg = OmegaConf.load(cfg_file)
+        # the job's own config.yaml (what it ran: with data.source, the folder's network) over Hydra's
+        # (written before the job adopted the folder's settings)
+        cfg = OmegaConf.load(d / "config.yaml" if (d / "config.yaml").is_file() else cfg_file)
         if st is not None:
             m = st.get("metrics") or {}
             status = unfinished if st["status"] == "RUNNING" else st["status"]
