@@ -117,6 +117,11 @@ def main() -> int:
     ap.add_argument("--lagrangian-solve", default=None, choices=("flat", "continuation"),
                     help="data.lagrangian_solve (default: the case's, conf/config.yaml's case_defaults)")
     ap.add_argument("--keep", default=None, help="cache dir to use and keep (default: a fresh temp dir)")
+    ap.add_argument("--sampler", default=None,
+                    help="a load sampler as YAML/JSON, e.g. '{name: glocal, l: 0.8, u: 1.2, sigma: 0.15}' (default: "
+                         "the paper's uniform_per_bus at the case's variation)")
+    ap.add_argument("--random-starts", type=int, default=None,
+                    help="data.random_starts (default: as a run, none for the paper's sampler, 2 for a wide one)")
     args = ap.parse_args()
     rows = []
     dc = DataConfig()
@@ -124,10 +129,21 @@ def main() -> int:
         net = load_case(case)
         defaults = case_defaults(net.name)  # conf/config.yaml's case_defaults
         n = args.n or defaults.get("n_samples", 1000)
+        sampler, k = None, args.random_starts
+        if args.sampler:
+            import yaml
+
+            from acopfbench.bench.run_data import WIDE_RANDOM_STARTS
+            from acopfbench.data.samplers import UniformPerBus, make_sampler, resolve
+            sampler, solved = resolve(make_sampler(yaml.safe_load(args.sampler)), net)
+            if solved:
+                print(f"u* = {solved['u_star']:.6g} ({len(solved['trials'])} ACOPF trials)", flush=True)
+            k = k if k is not None else (None if isinstance(sampler, UniformPerBus) else WIDE_RANDOM_STARTS)
         spec = DatasetSpec(net=net, n_samples=n, variation=defaults.get("variation", 0.01),
                            lagrangian_variants=tuple(dc.lagrangian_variants),
                            certificate=dc.certificate if args.certificate is None else args.certificate,
-                           lagrangian_solve=args.lagrangian_solve or defaults.get("lagrangian_solve", "flat"))
+                           lagrangian_solve=args.lagrangian_solve or defaults.get("lagrangian_solve", "flat"),
+                           sampler=sampler, random_starts=k)
         cache = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="acopfbench-bench-"))
         load_before = os.getloadavg()[0]
         mon = PeakRSS()
@@ -154,7 +170,12 @@ def main() -> int:
                      "all_branches": s["samples_with_all_branches"], "certified": s.get("certified_share"),
                      "variants": ",".join(spec.lagrangian_variants) + f" ({spec.lagrangian_solve})",
                      "disc_s": float(disc.get("time_s", float("nan"))), "disc_starts": disc.get("starts"),
-                     "disc_rounds": disc.get("rounds"), "load_before": load_before})
+                     "disc_rounds": disc.get("rounds"), "load_before": load_before,
+                     "sampler": spec.load_sampler.name, "random_starts": spec.random_starts,
+                     "multi_share": float((smp.n_ok >= 2).mean()),
+                     "infeasible_share": float((smp["status"] == "infeasible").mean()) if "status" in smp else 0.0,
+                     "failed_share": float((smp["status"] == "failed").mean()) if "status" in smp
+                     else float((smp.global_branch < 0).mean())})
         print(rows[-1], flush=True)
         if args.compare_joint:
             compare_joint(ds, net, args.compare_joint)
@@ -163,15 +184,17 @@ def main() -> int:
     head = ("| case | loads | branches | wall time [s] | loads/s | peak RSS, all processes [MB] | "
             "CPU s, all processes | loads with all branches | certificate | certified share | max gap | Lagrangian variants | "
             "solver s: ACOPF / certificate / Lagrangian | Lagrangian iters (median) | "
-            "discovery: wall s, starts, rounds | after discovery: wall s | load avg before |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "discovery: wall s, starts, rounds | after discovery: wall s | load avg before | sampler (random starts) | "
+            "share with 2+ optima | share infeasible / failed |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     body = "\n".join(f"| {r['case']} | {r['loads']} | {r['branches']} | {r['wall_s']:.0f} | {r['loads_per_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['cpu_s']:.0f} | {r['all_branches']} | {r['cert']} | "
                      f"{r['certified'] if r['certified'] is not None else float('nan'):.3f} | "
                      f"{r['gap_max']:.2e} | {r['variants']} | {r['acopf_cpu_s']:.0f} / {r['cert_cpu_s']:.0f} / "
                      f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} | "
                      f"{r['disc_s']:.0f}, {r['disc_starts']}, {r['disc_rounds']} | {r['wall_s'] - r['disc_s']:.0f} | "
-                     f"{r['load_before']:.1f} |"
+                     f"{r['load_before']:.1f} | {r['sampler']} ({r['random_starts']}) | {r['multi_share']:.3f} | "
+                     f"{r['infeasible_share']:.3f} / {r['failed_share']:.3f} |"
                      for r in rows)
     meta = (f"Machine: {os.cpu_count()} cores ({cpu_model()}), {psutil.virtual_memory().total / 2**30:.0f} GiB; "
             f"{time.strftime('%Y-%m-%d')}; `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_dataset.py "

@@ -61,7 +61,7 @@ class DataConfig:
     # the load sampler (conf/data/sampler/, acopfbench/data/samplers.py): its name and parameters,
     # checked by the sampler's class; uniform_per_bus's variation None: the case's default
     sampler: dict[str, Any] = field(default_factory=dict)  # filled by the data/sampler group (uniform_per_bus)
-    # None: continuation labelling (uniform_per_bus) or 2 random starts (the wide samplers); k: every start, k random
+    # None: continuation labelling (uniform_per_bus) or every start, 0 random (the wide samplers); k: every start, k random
     random_starts: Optional[int] = None
     seed: int = 0
     test_frac: float = 0.1

@@ -43,9 +43,12 @@ def case_settings(cfg, net) -> dict:
             "variation": getattr(sampler, "variation", None)}
 
 
-#: Random starts per sample of a wide sampler's dataset where ``data.random_starts`` is null
-#: (README "Load samplers"; the paper's sampler keeps the continuation labelling).
-WIDE_RANDOM_STARTS = 2
+#: Random starts per sample of a wide sampler's dataset where ``data.random_starts`` is null: 0, so
+#: every nominal optimum's continuation and the flat start.  Measured under glocal 0.8-1.2 (README
+#: "Load samplers"): 6 random starts on each of 30 samples of case22loop, case39 and case118mod found
+#: no optimum that the continuations and the flat start had not (0 of 540 starts), at about a third
+#: of a 118-bus build's solver time.  The paper's sampler keeps the continuation labelling.
+WIDE_RANDOM_STARTS = 0
 
 
 def random_starts(cfg, sampler) -> int | None:

@@ -4,7 +4,7 @@ defaults:
 
 n_samples: null        # null: case_defaults (4000 for 22-bus, 1900 for 118-bus, 2000 for 39-bus)
 random_starts: null    # null: each sample labelled by continuation of the nominal optima (the paper's sampler);
-                       # k: from every start (nominal optima, flat, k random); the wide samplers' null is 2
+                       # k: from every start (nominal optima, flat, k random); the wide samplers' null is 0 (measured)
 seed: 0
 test_frac: 0.1
 local_choice: worst    # which strictly local solution labels a local sample: worst | random
