@@ -81,6 +81,7 @@ def test_atlas_jobs_run_the_settings_of_their_points(tmp_path):
     assert OmegaConf.load(jobs[2] / ".hydra" / "config.yaml").method.output_map == "labels"
 
 
+@pytest.mark.slow  # 5 s: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_cases_dir_follows_the_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("ACOPFBENCH_CASES", "/elsewhere/cases")
     jobs = compose_sweep(tmp_path, ["experiment=atlas", "grid_point=0"])

@@ -27,6 +27,7 @@ def test_config_path_is_the_checkouts_conf():
     assert cli.exit_code_for_signal(15) == 143 and cli.exit_code_for_signal(2) == 130
 
 
+@pytest.mark.slow  # 2.4 s, a subprocess: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_shell_completion_lists_groups_and_options(tmp_path):
     out = run(["-sc", "query=bash"], tmp_path, env={"COMP_LINE": "acopfbench method="})
     assert out.returncode == 0, out.stderr

@@ -178,9 +178,11 @@ def test_a_real_signal_inside_a_method_stays_an_interrupt(monkeypatch):
 
 @pytest.mark.parametrize("method, extra, stage, seconds", [
     ("hangs", ("method.timeout_s=1",), "fit", 1.0),
-    ("hangs", ("method.timeout_s=1", "+method.params.swallow=true"), "fit", 1.0),  # its `except Exception` does not hold it
+    pytest.param("hangs", ("method.timeout_s=1", "+method.params.swallow=true"), "fit", 1.0,  # its `except Exception` does not hold it
+                 marks=pytest.mark.slow),  # 1.5 s each: in make test-slow (make test under 3 minutes)
     # fit 0.7 s of the 1.2 s: predict gets what is left
-    ("sleeps", ("method.timeout_s=1.2", "+method.params.fit_s=0.7", "+method.params.predict_s=1e9"), "predict", 1.2),
+    pytest.param("sleeps", ("method.timeout_s=1.2", "+method.params.fit_s=0.7", "+method.params.predict_s=1e9"),
+                 "predict", 1.2, marks=pytest.mark.slow),
 ])
 def test_a_method_past_its_time_limit_fails_naming_the_limit(plugin_on_path, cache_dir, tmp_path, method, extra,
                                                              stage, seconds):
@@ -197,6 +199,7 @@ def test_a_method_past_its_time_limit_fails_naming_the_limit(plugin_on_path, cac
     assert signal.getsignal(signal.SIGALRM) == alarm and signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
 
 
+@pytest.mark.slow  # 10 s: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_a_method_within_its_limit_runs_and_a_long_predict_says_it_still_runs(plugin_on_path, cache_dir, tmp_path,
                                                                               monkeypatch, caplog):
     from acopfbench.core import progress

@@ -48,6 +48,7 @@ def _bus_pairs(net) -> set[tuple[int, int]]:
 # discovery
 # ------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # 7 s: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_case22_two_optima_loop_flow_both_ways():
     """Two optima: the global one (no winding) and the loop flow, found circulating either way round
     the ring (two KKT points of equal cost, winding +1 and -1 turn: one optimum, two variants)."""

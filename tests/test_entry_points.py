@@ -88,10 +88,12 @@ def test_hydra_apps_exit_2_with_one_line(tmp_path, tmp_path_factory, name, probe
 
 @pytest.mark.parametrize("args, words", [
     (["report.level=1.5"], ("acopfbench-report: error: report.level=1.5: expected a finite number in (0, 1)",)),
-    (["report.level=-0.5"], ("report.level=-0.5",)),
+    pytest.param(["report.level=-0.5"], ("report.level=-0.5",), marks=pytest.mark.slow),  # 2.3 s each: make test-slow
     (["report.outdir=x"], ("report.outdir: no such setting; did you mean report.out_dir?",)),
-    (["++report.n_bot=5"], ("report.n_bot=5: no such setting; did you mean report.n_boot?",)),
-    (["report.experiment=nope"], ("no MLflow store at sqlite:///", "(no such file)")),
+    pytest.param(["++report.n_bot=5"], ("report.n_bot=5: no such setting; did you mean report.n_boot?",),
+                 marks=pytest.mark.slow),
+    pytest.param(["report.experiment=nope"], ("no MLflow store at sqlite:///", "(no such file)"),
+                 marks=pytest.mark.slow),
 ])
 def test_report_exits_2_with_one_line(tmp_path, args, words):
     p = script("acopfbench-report", *args, f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",

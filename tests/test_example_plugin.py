@@ -40,6 +40,7 @@ def _cfg(cache_dir, *extra):
                                             *extra])
 
 
+@pytest.mark.slow  # 3.4 s: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_nearest_neighbour_starts_from_the_closest_training_label(nn_plugin, cache_dir, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(nn_plugin))
     m = run(_cfg(cache_dir), tmp_path / "k1", progress=False)

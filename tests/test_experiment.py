@@ -67,8 +67,10 @@ def test_config_errors_are_input_errors():
     assert issubclass(ConfigError, InputError) and issubclass(InputError, ValueError)
 
 
-@pytest.mark.parametrize("override, key", [("local_frac=1.5", "local_frac"), ("data.n_samples=0", "data.n_samples"),
-                                           ("data.shard_size=0", "data.shard_size")])
+@pytest.mark.parametrize("override, key", [
+    ("local_frac=1.5", "local_frac"),
+    pytest.param("data.n_samples=0", "data.n_samples", marks=pytest.mark.slow),  # 2.1 s each: make test-slow
+    pytest.param("data.shard_size=0", "data.shard_size", marks=pytest.mark.slow)])
 def test_cli_refuses_before_any_work(tmp_path, override, key):
     """``case=118`` on an empty cache: refused at once (no dataset folder is created, nothing solved),
     exit 2 with the key named on one line of stderr."""

@@ -55,6 +55,7 @@ def test_command_exports_a_checked_folder_without_machine_paths(export22, tmp_pa
         assert not [r for r in roots if r.encode() in data], f
 
 
+@pytest.mark.slow  # 3 s, a subprocess: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_the_command_without_a_folder_exits_2_with_one_line(tmp_path):
     p = run_cli("acopfbench.export", "case=22", f"hydra.run.dir={tmp_path}/run", f"data.cache_dir={tmp_path}/c",
                 cwd=tmp_path)

@@ -25,6 +25,7 @@ print(json.dumps({"n": len(ds), "shapes": {k: list(v.shape) for k, v in batch.it
 """
 
 
+@pytest.mark.slow  # 3.8 s, a subprocess: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_a_dataloader_yields_documented_shapes_without_casadi(export22):
     env = {"PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
     p = subprocess.run([sys.executable, "-c", _LOADER, str(export22.folder)], capture_output=True, text=True,

@@ -300,7 +300,7 @@ def test_unknown_case_fails_a_run(cache_dir, tmp_path_factory):
 
 @pytest.mark.parametrize("method, extra", [
     ("flat", ()), ("random", ()), ("regression", ()), ("oracle", ()), ("oracle", ("method.dual=false",)),
-    ("iterative", ()), ("lagrangian_relabel", ()), ("lagrangian_relabel", ("method.dual=true",)),
+    ("iterative", ()), ("lagrangian_relabel", ()), pytest.param("lagrangian_relabel", ("method.dual=true",), marks=pytest.mark.slow),  # 4.5 s: make test-slow
     ("label_free", ("method.epochs=20",)),
 ])
 def test_method_runs_with_finite_metrics(cache_dir, tmp_path_factory, method, extra):

@@ -12,7 +12,8 @@ REPO = Path(__file__).resolve().parents[1]
 #: Files the README names that runs write (not in the repository) or that live in ../shared/.
 OUTPUTS = {"summary.csv", "metrics.json", "manifest.json", "overrides.yaml", "meta.json", "curves.csv",
            "WB5mod.m", "context.json", "config.yaml", "error.txt", "interrupted.txt", "instances.parquet",
-           "branches.json", "dataset.json", "croissant.json", "SHA256SUMS", "README.md", "status.json"}
+           "branches.json", "dataset.json", "croissant.json", "SHA256SUMS", "README.md", "status.json",
+           "load_profile.csv", "jobs.json"}
 
 
 def named_files(text: str) -> set[str]:

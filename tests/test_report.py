@@ -199,6 +199,7 @@ def test_report_cli(generated, tmp_path):
     assert not (tmp_path / "runs").exists() and not (tmp_path / "reports").exists()
 
 
+@pytest.mark.slow  # 3 s, a subprocess: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 def test_report_cli_rejects_a_typo(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
     res = subprocess.run([sys.executable, "-m", "acopfbench.report", "report.outdir=x"], cwd=tmp_path, env=env,

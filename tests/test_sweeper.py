@@ -145,6 +145,7 @@ def test_point_overrides_and_selection():
     assert [i for i, _ in select_points(grid, {"case": ["22", "118"], "grid_point": ["0"]})] == [0]
 
 
+@pytest.mark.slow  # 2-3 s each: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
 @pytest.mark.parametrize("overrides", [["experiment=paper", "grid_point=10", "seed=0,1"],
                                        ["method=flat,random", "data.n_samples=40"]],
                          ids=["grid", "basic"])
