@@ -19,6 +19,7 @@ import contextlib
 import fcntl
 import json
 import os
+import signal
 from pathlib import Path
 from typing import Callable
 
@@ -306,3 +307,15 @@ def nn_plugin(tmp_path_factory) -> Path:
     """A folder holding the example plugin ``acopfbench-nn`` 0.1.0 (examples/acopfbench-nn)."""
     return fake_install(tmp_path_factory.getbasetemp() / "plugin-nn", "acopfbench-nn", "0.1.0",
                         EXAMPLE_PLUGIN / "acopfbench_nn", {"nearest_neighbour": "acopfbench_nn.method:NearestNeighbour"})
+
+
+@pytest.fixture
+def fresh_signals(monkeypatch):
+    """acopfbench's signal state as in a new process, and the test process's handlers restored."""
+    from acopfbench.core import progress
+    monkeypatch.setattr(progress, "_SIGNAL_RECEIVED", [])
+    monkeypatch.setattr(progress, "_DEFER", {"depth": 0, "raised": False})
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h)

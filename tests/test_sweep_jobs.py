@@ -107,18 +107,6 @@ def test_summary_and_mlflow_agree_when_a_sweep_ends(tmp_path, tmp_path_factory):
     assert SUMMARY_FILE in {a.path for a in client.list_artifacts(parent.run_id)}
 
 
-@pytest.fixture
-def fresh_signals(monkeypatch):
-    """acopfbench's signal state as in a new process, and the test process's handlers restored."""
-    from acopfbench.core import progress
-    monkeypatch.setattr(progress, "_SIGNAL_RECEIVED", [])
-    monkeypatch.setattr(progress, "_DEFER", {"depth": 0, "raised": False})
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
-
-
 @pytest.mark.parametrize("when", ["opening the store", "creating the parent run"])
 def test_sigterm_as_a_sweep_starts_ends_its_parent_killed_with_a_summary(tmp_path, tmp_path_factory, monkeypatch,
                                                                           fresh_signals, when):

@@ -93,18 +93,6 @@ def test_skip_finished_runs_a_job_once(tmp_path, tmp_path_factory, capsys):
 # the run directory
 # ------------------------------------------------------------------------------------------------
 
-@pytest.fixture
-def fresh_signals(monkeypatch):
-    """acopfbench's signal state as in a new process, and the test process's handlers restored."""
-    from acopfbench.core import progress
-    monkeypatch.setattr(progress, "_SIGNAL_RECEIVED", [])
-    monkeypatch.setattr(progress, "_DEFER", {"depth": 0, "raised": False})
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
-
-
 def _sigterm_self():
     """A real SIGTERM to this process; acopfbench's handler raises it here (or holds it)."""
     os.kill(os.getpid(), signal.SIGTERM)

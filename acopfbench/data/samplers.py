@@ -52,6 +52,13 @@ def _range(lo: float, hi: float) -> None:
         raise ConfigError(f"{KEY}.l={lo:g} is above {KEY}.u={hi:g}: expected l <= u (the range of the load factor)")
 
 
+def _factor_range(lo, hi) -> None:
+    """``data.sampler.l`` and ``.u``: finite, >= 0 and ``l <= u``."""
+    _number("l", lo, 0)
+    _number("u", hi, 0)
+    _range(lo, hi)
+
+
 @dataclass(frozen=True)
 class Sampler:
     """A load sampler (subclasses set :attr:`name` and their parameter fields)."""
@@ -121,9 +128,7 @@ class Glocal(Sampler):
     name = "glocal"
 
     def check(self) -> None:
-        _number("l", self.l, 0)
-        _number("u", self.u, 0)
-        _range(self.l, self.u)
+        _factor_range(self.l, self.u)
         if self.noise not in ("lognormal", "uniform"):
             raise ConfigError(f"{KEY}.noise={self.noise!r}: expected lognormal or uniform")
         _number("sigma", self.sigma, 0, 1 if self.noise == "uniform" else None, hi_open=True)
@@ -152,9 +157,7 @@ class PerLoadUniform(Sampler):
     name = "per_load_uniform"
 
     def check(self) -> None:
-        _number("l", self.l, 0)
-        _number("u", self.u, 0)
-        _range(self.l, self.u)
+        _factor_range(self.l, self.u)
         if self.q not in ("same", "own"):
             raise ConfigError(f"{KEY}.q={self.q!r}: expected same (Q scaled with P) or own (its own factor)")
 
@@ -234,9 +237,7 @@ class Profile(Sampler):
                 raise ConfigError(f"{KEY}.u={self.u!r}: expected a number or max_feasible")
             if self.l is None:
                 raise ConfigError(f"{KEY}.l is not set: expected a number (the profile's minimum maps to it)")
-            _number("l", self.l, 0)
-            _number("u", self.u, 0)
-            _range(self.l, self.u)
+            _factor_range(self.l, self.u)
 
     def bounds(self) -> tuple[float, float]:
         """The [lo, hi] the profile is scaled into."""
