@@ -135,3 +135,15 @@ def test_max_feasible_scaling_brackets_the_solver_loadability():
     pd, _ = s.draw(net.pd, net.qd, range(96), 0)
     f = pd.sum(1) / net.pd.sum()
     assert f.max() == pytest.approx(u) and f.min() == pytest.approx(0.6 * u)
+
+
+def test_max_feasible_is_kept_per_network(tmp_path, monkeypatch):
+    """u* is solved once per network and cache folder: a second resolve reads it back."""
+    import acopfbench.data.samplers as samplers
+    from tests.conftest import shared_network
+    net = shared_network("bukhsh/WB2.m")
+    s = make_sampler({"name": "profile", "u": "max_feasible"})
+    first, _ = samplers.resolve(s, net, cache_dir=tmp_path)
+    monkeypatch.setattr(samplers, "max_feasible_scaling", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved again")))
+    again, info = samplers.resolve(s, net, cache_dir=tmp_path)
+    assert again.u_star == first.u_star == info["u_star"] and len(list((tmp_path / "max_feasible").glob("*.json"))) == 1

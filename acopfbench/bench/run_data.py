@@ -68,7 +68,8 @@ def dataset_spec(cfg, net) -> DatasetSpec:
     mv = cfg.method.get("variant")
     if mv and cfg.method.name in ("lagrangian", "lagrangian_relabel") and mv not in variants:
         variants.append(mv)  # the targets this method trains on (cached per variant, computed on demand)
-    sampler, solved = resolve(s["sampler"], net)
+    from acopfbench.data.dataset import default_cache_dir
+    sampler, solved = resolve(s["sampler"], net, cache_dir=cfg.data.cache_dir or default_cache_dir())
     if solved:
         log.info("data.sampler.u=max_feasible: u* = %.6g for %s (%d ACOPF trials)", solved["u_star"], net.name,
                  len(solved["trials"]))

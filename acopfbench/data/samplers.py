@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -359,13 +360,36 @@ def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None) -> t
     return lo, {"trials": trials, "reached_search_bound": False, "first_failure": up}
 
 
-def resolve(sampler: Sampler, net) -> tuple[Sampler, dict]:
+def resolve(sampler: Sampler, net, cache_dir: str | Path | None = None) -> tuple[Sampler, dict]:
     """``sampler`` ready to draw on ``net``: a profile with ``u: max_feasible`` gets its u*
-    (:func:`max_feasible_scaling`); returns (sampler, what was solved, for the dataset's meta)."""
+    (:func:`max_feasible_scaling`); returns (sampler, what was solved, for the dataset's meta).
+    ``cache_dir``: a folder keeping each network's u* (``max_feasible/<fingerprint>.json``, keyed
+    by the network's arrays and the bisection's settings), so that later runs do not solve it again."""
     if isinstance(sampler, Profile) and sampler.u == "max_feasible" and sampler.u_star is None:
         import dataclasses
-        u_star, info = max_feasible_scaling(net)
-        return dataclasses.replace(sampler, u_star=float(u_star)), {"u_star": float(u_star), **info}
+        import json
+        path = None
+        if cache_dir is not None:
+            from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS
+            key = hashlib.sha256(json.dumps({"network": net.fingerprint(), "ipopt": ACOPF_IPOPT_OPTIONS, "tol": 1e-3,
+                                             "hi": 4.0}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+            path = Path(cache_dir) / "max_feasible" / f"{key}.json"
+        try:
+            info = json.loads(path.read_text()) if path is not None and path.is_file() else None
+        except (OSError, ValueError):
+            info = None  # unreadable: solved again and rewritten
+        if info is None or not isinstance(info.get("u_star"), (int, float)):
+            u_star, found = max_feasible_scaling(net)
+            info = {"u_star": float(u_star), **found}
+            if path is not None:
+                try:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = path.with_suffix(f".tmp{os.getpid()}")
+                    tmp.write_text(json.dumps(info))
+                    os.replace(tmp, path)
+                except OSError:
+                    pass  # a cache that cannot be written: solved again next time
+        return dataclasses.replace(sampler, u_star=float(info["u_star"])), info
     return sampler, {}
 
 
