@@ -134,7 +134,8 @@ def main() -> int:
             import yaml
 
             from acopfbench.bench.run_data import WIDE_RANDOM_STARTS
-            from acopfbench.data.samplers import UniformPerBus, make_sampler, resolve
+            from acopfbench.data.loadability import resolve
+            from acopfbench.data.samplers import UniformPerBus, make_sampler
             sampler, solved = resolve(make_sampler(yaml.safe_load(args.sampler)), net)
             if solved:
                 print(f"u* = {solved['u_star']:.6g} ({len(solved['trials'])} ACOPF trials)", flush=True)

@@ -125,7 +125,7 @@ def test_max_feasible_scaling_brackets_the_solver_loadability():
     """WB2 solves at 1.2x its load and not at 1.3x (acopfbench-solve --modify '[{load: ...}]'): u*
     lies between, the first failing trial within the tolerance above it; a profile sampler with
     u: max_feasible gets it and scales into [(1 - r) u*, u*]."""
-    from acopfbench.data.samplers import max_feasible_scaling, resolve
+    from acopfbench.data.loadability import max_feasible_scaling, resolve
     from tests.conftest import shared_network
     net = shared_network("bukhsh/WB2.m")
     u, info = max_feasible_scaling(net, tol=1e-3)
@@ -139,7 +139,7 @@ def test_max_feasible_scaling_brackets_the_solver_loadability():
 
 def test_max_feasible_is_kept_per_network(tmp_path, monkeypatch):
     """u* is solved once per network and cache folder: a second resolve reads it back."""
-    import acopfbench.data.samplers as samplers
+    import acopfbench.data.loadability as samplers
     from tests.conftest import shared_network
     net = shared_network("bukhsh/WB2.m")
     s = make_sampler({"name": "profile", "u": "max_feasible"})

@@ -19,7 +19,8 @@ import re
 from pathlib import Path
 
 from acopfbench.bench.settings import check_run_settings, data_sampler
-from acopfbench.data.samplers import UniformPerBus, resolve
+from acopfbench.data.loadability import resolve
+from acopfbench.data.samplers import UniformPerBus
 from acopfbench.core.errors import ConfigError, DatasetError, InputError
 from acopfbench.data.checks import certificate_choice
 from acopfbench.data.dataset import DatasetSpec, build_dataset
