@@ -186,11 +186,14 @@ def test_a_real_signal_inside_a_method_stays_an_interrupt(monkeypatch):
 ])
 def test_a_method_past_its_time_limit_fails_naming_the_limit(plugin_on_path, cache_dir, tmp_path, method, extra,
                                                              stage, seconds):
+    from acopfbench.bench.run_data import get_dataset, run_network
     from acopfbench.core.errors import MethodTimeoutError
+    cfg = _cfg(cache_dir, method, *extra)
+    get_dataset(cfg, run_network(cfg))  # the dataset built (or read) before the clock starts, whatever ran first
     alarm = signal.getsignal(signal.SIGALRM)
     t0 = time.perf_counter()
     with pytest.raises(MethodTimeoutError) as ei:
-        run(_cfg(cache_dir, method, *extra), tmp_path, progress=False)
+        run(cfg, tmp_path, progress=False)
     took = time.perf_counter() - t0
     assert str(ei.value) == (f"method '{method}' (plugin acopfbench-broken 0.3.0) exceeded "
                              f"method.timeout_s={seconds:g} s in {stage} (the limit on fit and predict together)")
