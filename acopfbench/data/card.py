@@ -68,14 +68,10 @@ def sampler_sentence(content: dict) -> str:
     if cls is None:
         return _json(content)
     fields = {k: v for k, v in content.items() if k not in ("kind", "seed", "profile_sha256")}
+    if content.get("kind") == "profile":
+        fields["file"] = "load_profile.csv"  # the export's copy of the series
     try:
-        import dataclasses
-        obj = cls.__new__(cls)
-        for f in dataclasses.fields(cls):
-            object.__setattr__(obj, f.name, fields.get(f.name, f.default))
-        if content.get("kind") == "profile":
-            object.__setattr__(obj, "file", "load_profile.csv")
-        return obj.sentence()
+        return cls(**fields).sentence()  # the dataclass's constructor checks nothing: the sentence only
     except (TypeError, ValueError, KeyError):
         return _json(content)
 
