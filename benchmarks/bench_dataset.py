@@ -122,6 +122,14 @@ def main() -> int:
                          "the paper's uniform_per_bus at the case's variation)")
     ap.add_argument("--random-starts", type=int, default=None,
                     help="data.random_starts (default: as a run, none for the paper's sampler, 2 for a wide one)")
+    ap.add_argument("--discovery", default=None,
+                    help="data.discovery overrides as YAML/JSON, e.g. '{n_gaussian: 0, n_uniform: 0, windings: [], "
+                         "escalate_below: -1}' (the flat start only, for networks of thousands of buses)")
+    ap.add_argument("--variants", default=None,
+                    help="data.lagrangian_variants as YAML, e.g. '[]' (none; default: DataConfig's)")
+    ap.add_argument("--shard-size", type=int, default=None,
+                    help="data.shard_size (default 100): smaller shards lose less to an interruption (--keep resumes)")
+    ap.add_argument("--probe", action="store_true", help="print the table only, append nothing to RESULTS_dataset.md")
     args = ap.parse_args()
     rows = []
     dc = DataConfig()
@@ -140,11 +148,17 @@ def main() -> int:
             if solved:
                 print(f"u* = {solved['u_star']:.6g} ({len(solved['trials'])} ACOPF trials)", flush=True)
             k = k if k is not None else (None if isinstance(sampler, UniformPerBus) else WIDE_RANDOM_STARTS)
+        import yaml
+
+        from acopfbench.discovery.settings import DiscoverySettings
+        disc_settings = DiscoverySettings.from_dict(yaml.safe_load(args.discovery) if args.discovery else {})
+        variants = yaml.safe_load(args.variants) if args.variants is not None else dc.lagrangian_variants
         spec = DatasetSpec(net=net, n_samples=n, variation=defaults.get("variation", 0.01),
-                           lagrangian_variants=tuple(dc.lagrangian_variants),
+                           lagrangian_variants=tuple(variants or ()), discovery=disc_settings.as_dict(),
                            certificate=dc.certificate if args.certificate is None else args.certificate,
                            lagrangian_solve=args.lagrangian_solve or defaults.get("lagrangian_solve", "flat"),
-                           sampler=sampler, random_starts=k)
+                           sampler=sampler, random_starts=k,
+                           **({"shard_size": args.shard_size} if args.shard_size else {}))
         cache = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="acopfbench-bench-"))
         load_before = os.getloadavg()[0]
         mon = PeakRSS()
@@ -203,6 +217,8 @@ def main() -> int:
             f"{os.getloadavg()[0]:.1f} (the machine is shared: wall times under load).")
     text = f"\n{meta}\n\n{head}\n{body}\n"
     print(text)
+    if args.probe:
+        return 0
     with open(Path(__file__).with_name("RESULTS_dataset.md"), "a") as f:
         f.write(text)
     return 0

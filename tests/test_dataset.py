@@ -526,6 +526,49 @@ def test_training_set_too_few_local_solutions_keeps_the_share_exact(built):
     assert ts2.n_local == round(0.5 * len(ts2.train)) == (ts2.train.label == "local").sum()
 
 
+def test_training_set_local_shortfall_keep_warns_and_logs_the_share_achieved(built, caplog):
+    """data.local_shortfall=keep: the training set keeps every sample, every one with a local
+    solution is labelled local, the run warns and records the share it achieved; shrink (the
+    default of training_set) records the exact share."""
+    import logging
+    ds = built.ds
+    full = training_set(ds, 1.0)
+    sol = ds.solutions[~((ds.solutions.branch == 1) & (ds.solutions["sample"] < 5))].reset_index(drop=True)
+    cut = LabelledDataset(samples=ds.samples, solutions=sol, meta=ds.meta, branches=ds.branches)
+    no_local = set(full.train["sample"]) & set(range(5))
+    with caplog.at_level(logging.WARNING):
+        ts = training_set(cut, 1.0, local_shortfall="keep")
+    assert len(ts.train) == full.info["n_train"] and ts.n_local == full.info["n_train"] - len(no_local)
+    assert set(ts.train[ts.train.label == "global"]["sample"]) == no_local
+    assert ts.info["local_frac_achieved"] == pytest.approx(ts.n_local / len(ts.train)) and ts.info["local_frac_achieved"] < 1
+    assert "local_frac achieved" in caplog.text
+    assert training_set(cut, 1.0).info["local_frac_achieved"] == 1.0  # shrink: exact on fewer samples
+    half = training_set(cut, 0.5, local_shortfall="keep")  # enough local solutions: the share asked, no shortfall
+    assert half.n_local == round(0.5 * len(half.train)) and len(half.train) == full.info["n_train"]
+    with pytest.raises(ConfigError, match="data.local_shortfall='grow'"):
+        training_set(ds, 0.5, local_shortfall="grow")
+
+
+def test_training_set_keep_infeasible_hands_the_unlabelled_samples_apart(built):
+    """data.keep_infeasible: the infeasible and failed samples reach the method in their own split
+    (its own seed stream), the labelled split unchanged; off (the default), none."""
+    ds = built.ds
+    smp = ds.samples.copy()
+    smp["status"] = "ok"
+    smp.loc[smp["sample"].isin([3, 7, 11]), "status"] = "infeasible"
+    smp.loc[smp["sample"] == 13, "status"] = "failed"
+    smp.loc[smp.status != "ok", "global_branch"] = -1
+    cut = LabelledDataset(samples=smp, solutions=ds.solutions, meta=ds.meta, branches=ds.branches)
+    plain = training_set(cut, 0.5)
+    assert plain.unlabelled_train is None and plain.unlabelled_test is None
+    ts = training_set(cut, 0.5, keep_infeasible=True)
+    un = pd.concat([ts.unlabelled_train, ts.unlabelled_test])
+    assert sorted(un["sample"]) == [3, 7, 11, 13] and set(un.status) == {"infeasible", "failed"}
+    assert ts.info["n_unlabelled_train"] + ts.info["n_unlabelled_test"] == 4
+    assert ts.train["sample"].tolist() == plain.train["sample"].tolist()
+    assert not set(un["sample"]) & (set(ts.train["sample"]) | set(ts.test["sample"]))
+
+
 def test_training_set_without_any_local_solution(built):
     ds = built.ds
     sol = ds.solutions[ds.solutions.branch == 0].reset_index(drop=True)

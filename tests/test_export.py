@@ -312,7 +312,7 @@ def test_samples_without_a_global_label_get_their_own_split(export22, tmp_path):
     ds.samples = export22.ds.samples.copy()
     ds.solutions = export22.ds.solutions.copy()
     s, o = ds.samples["sample"].isin(lost), ds.solutions["sample"].isin(lost)
-    ds.samples.loc[s, ["global_branch", "f_global", "gap", "certified"]] = [-1, np.nan, np.nan, False]
+    ds.samples.loc[s, ["global_branch", "f_global", "gap", "certified", "n_ok"]] = [-1, np.nan, np.nan, False, 1]
     ds.solutions.loc[o & (ds.solutions.branch == 0), ["status", "success"]] = ["failed", False]
     ds.solutions.loc[o, ["label", "suboptimality_at_least"]] = ["none", np.nan]
     out = tmp_path / "with-no-global"

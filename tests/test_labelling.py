@@ -123,3 +123,44 @@ def test_a_load_beyond_loadability_is_infeasible_not_dropped():
     assert smp.status.tolist() == ["infeasible"] and smp.n_optima.tolist() == [0]
     assert smp.global_branch.tolist() == [-1] and np.isnan(smp.lower_bound.iloc[0])
     assert (sol.status == "failed").all() and len(sol) == len(branches) + 2
+    # the relaxation came first and proved it: no start was run, each one recorded as not run
+    assert (sol.ipopt_status == "Not_Run_Relaxation_Infeasible").all() and (sol.iterations == 0).all()
+    assert sol.attempt.tolist()[-2:] == ["flat", "random0"] and sol.vm.map(lambda v: np.isnan(v).all()).all()
+    # without a certificate every start runs (and fails) and the sample is failed, not infeasible
+    smp2, sol2 = label_samples(DatasetSpec(net, n_samples=1, random_starts=1, lagrangian_variants=(),
+                                           certificate=False, sampler=spec.sampler), branches, [0])
+    assert smp2.status.tolist() == ["failed"] and (sol2.ipopt_status != "Not_Run_Relaxation_Infeasible").all()
+    assert (sol2.iterations > 0).all()
+
+
+def test_every_start_labelling_has_no_flat_retry_of_the_global_branch():
+    """From every start, the flat start is one of the starts: the nominal global branch is not
+    retried from it as well (the continuation labelling keeps that retry), and the key says so."""
+    from tests.conftest import shared_network
+    from acopfbench.data import labelling
+    from acopfbench.data.samplers import make_sampler
+    net = shared_network("bukhsh/WB2.m")
+    spec = DatasetSpec(net, n_samples=1, random_starts=0, lagrangian_variants=(), certificate=False,
+                       sampler=make_sampler({"name": "glocal", "l": 1.0, "u": 1.0, "sigma": 0.0}))
+    branches, _ = nominal_branches(DatasetSpec(net, n_samples=1, lagrangian_variants=(), certificate=False))
+    calls = []
+
+    class Counting:
+        def __init__(self, nlp):
+            self.nlp = nlp
+
+        def solve(self, pd, qd, start="flat", **kw):
+            calls.append(start if isinstance(start, str) else start.kind)
+            return self.nlp.solve(pd, qd, start=start, **kw)
+
+        def __getattr__(self, name):
+            return getattr(self.nlp, name)
+
+    nlp = Counting(labelling.spec_acopf(spec))
+    labelling._solve_branches(nlp, branches, net.pd * 1.5, net.qd * 1.5, spec)  # beyond WB2's loadability
+    assert "flat" not in calls
+    calls.clear()
+    plain = DatasetSpec(net, n_samples=1, lagrangian_variants=(), certificate=False)
+    labelling._solve_branches(nlp, branches, net.pd * 1.5, net.qd * 1.5, plain)
+    assert "flat" in calls
+    assert spec.content()["label_starts"]["version"] == 2

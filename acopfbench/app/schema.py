@@ -66,6 +66,11 @@ class DataConfig:
     seed: int = 0
     test_frac: float = 0.1
     local_choice: str = "worst"
+    # too few training samples with a local solution for local_frac: shrink (the share exact on a
+    # smaller training set) | keep (every one labelled local, the achieved share logged); None:
+    # shrink for uniform_per_bus, keep for the wide samplers (acopfbench.data.trainset.LOCAL_SHORTFALL)
+    local_shortfall: Optional[str] = None
+    keep_infeasible: bool = False  # hand the infeasible / failed samples to the method apart (never evaluated)
     lagrangian_variants: list[str] = field(default_factory=lambda: ["faithful"])
     certificate: Any = "soc"  # soc | sdp (rigorous bounds) | false | true (legacy IPOPT SOC, not rigorous)
     lagrangian_solve: Optional[str] = None  # flat | continuation; None: the case's default

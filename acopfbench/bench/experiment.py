@@ -23,7 +23,7 @@ from acopfbench import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from acopfbench.bench.settings import check_run_settings, check_run_values
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.bench.run_data import case_settings, dataset_spec, get_dataset, run_network  # noqa: F401  (re-exported)
+from acopfbench.bench.run_data import case_settings, dataset_spec, get_dataset, local_shortfall, run_network  # noqa: F401  (re-exported)
 from acopfbench.data.trainset import training_set
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, get_method
@@ -77,7 +77,8 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     spec, ds = get_dataset(cfg, net, progress=progress)
     emit_metrics({"time.dataset_s": ds.build_time_s})
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
-                      local_choice=cfg.data.local_choice)
+                      local_choice=cfg.data.local_choice, local_shortfall=local_shortfall(cfg, ds),
+                      keep_infeasible=bool(cfg.data.get("keep_infeasible", False)))
     ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
                   ipopt_options=dict(cfg.solver.ipopt or {}))
     method = calling(name, "its constructor", cls, params, ctx)
@@ -88,6 +89,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     metrics = _run_metrics(compute(df, method.kind), info, {
         "train_time_s": train_time,
         "n_train": ts.info["n_train"], "n_local_train": ts.n_local,
+        "local_frac_achieved": ts.info["local_frac_achieved"],
         "dataset_samples": summary["n_samples"], "dataset_branches": summary["n_branches"],
         "dataset_certified_share": summary.get("certified_share", np.nan),
         "dataset_build_time_s": ds.build_time_s,

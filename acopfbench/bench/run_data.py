@@ -61,6 +61,16 @@ def random_starts(cfg, sampler) -> int | None:
     return None if isinstance(sampler, UniformPerBus) else WIDE_RANDOM_STARTS
 
 
+def local_shortfall(cfg, ds) -> str:
+    """``data.local_shortfall``; where null, ``shrink`` for a dataset of the paper's sampler (every
+    committed result) and ``keep`` for a wide sampler's (:data:`acopfbench.data.checks.LOCAL_SHORTFALL`)."""
+    v = cfg.data.get("local_shortfall")
+    if v is not None:
+        return str(v)
+    name = (ds.meta.get("content", {}).get("sampler") or {}).get("name", "uniform_per_bus")
+    return "shrink" if name == "uniform_per_bus" else "keep"
+
+
 def dataset_spec(cfg, net) -> DatasetSpec:
     s = case_settings(cfg, net)
     check_run_settings(cfg, s["n_samples"])

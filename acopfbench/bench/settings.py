@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
-from acopfbench.data.checks import (LAGRANGIAN_SOLVES, certificate_choice, check_count, check_local_frac,
+from acopfbench.data.checks import (LAGRANGIAN_SOLVES, LOCAL_SHORTFALL, certificate_choice, check_count, check_local_frac,
                                     check_test_frac, min_samples)
 from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.opf.start import BASELINE_KINDS
@@ -70,6 +70,8 @@ def check_data_settings(data) -> float:
     checks.integer("data.seed", data.seed, lo=0)
     tf = check_test_frac(data.test_frac)
     checks.choice("data.local_choice", data.local_choice, ("worst", "random"))
+    checks.choice("data.local_shortfall", data.get("local_shortfall"), (None, *LOCAL_SHORTFALL))
+    checks.boolean("data.keep_infeasible", data.get("keep_infeasible", False))
     for v in data.lagrangian_variants or []:
         checks.choice("data.lagrangian_variants", v, tuple(VARIANTS))
     certificate_choice(data.certificate)

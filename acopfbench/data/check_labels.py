@@ -14,17 +14,14 @@ FOLDER [--sha256 DIGEST]``); needs only pandas (with a Parquet engine, pyarrow).
    ``f_global``);
 3. every local label is proved suboptimal: its objective is above its sample's global objective
    and ``suboptimality_at_least = (objective - f_global) / objective`` is > 0 and equals that ratio;
-4. ``certified`` is exactly ``gap <= CERTIFIED_GAP``;
+4. ``certified`` is exactly ``gap <= CERTIFIED_GAP``; ``status`` (where recorded) is ``ok`` exactly
+   where a global label is, else ``infeasible`` or ``failed``, and ``n_optima`` counts the ``ok`` rows;
 5. the summary table of ``README.md`` equals the one recomputed from the rows.
 
-Prints ``ok`` and the summary, exit status 0; otherwise one line per problem (naming the file,
-the row within it, the sample and the branch) and exit status 1; a folder that cannot be checked
-at all (no ``SHA256SUMS``, a path out of the folder, an unreadable table) gives one line and exit
-status 1.  What a checksum inside the folder proves: the files are those its records were made
-for (no accidental corruption, no partial copy, no edit not carried into all three records); a
-consistent rewrite of every record is caught only by ``--sha256`` with a digest from elsewhere.
-(The package's module holds the checks; the exported copy adds the two lines
-:data:`SCRIPT_FOOTER` that run :func:`main`.)
+Prints ``ok`` and the summary (exit 0), else one line per problem naming file, row, sample and
+branch (exit 1); a folder that cannot be checked at all: one line, exit 1.  Checksums inside the
+folder prove its files are those its records were made for; a consistent rewrite of every record
+is caught only by ``--sha256``.  (The exported copy adds :data:`SCRIPT_FOOTER`, which runs main.)
 """
 
 from __future__ import annotations
@@ -44,6 +41,7 @@ CERTIFIED_GAP = 1e-4
 SUMMARY_BEGIN = "<!-- summary: recomputed from the rows by check_labels.py -->"
 SUMMARY_END = "<!-- end of summary -->"
 SPLITS = ("train", "validation", "test", "no_global")
+STATUSES = ("ok", "infeasible", "failed")  # a sample's status (labelled from every start)
 RTOL = 1e-9
 
 
@@ -82,12 +80,8 @@ def read_table(root: Path, table: str) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
-def _fmt_share(x: float) -> str:
-    return "nan" if pd.isna(x) else f"{x:.4f}"
-
-
-def _fmt_gap(x: float) -> str:
-    return "nan" if pd.isna(x) else f"{x:.3e}"
+_fmt_share = lambda x: "nan" if pd.isna(x) else f"{x:.4f}"  # noqa: E731
+_fmt_gap = lambda x: "nan" if pd.isna(x) else f"{x:.3e}"  # noqa: E731
 
 
 def summary(samples: pd.DataFrame, solutions: pd.DataFrame, branches: pd.DataFrame) -> list[tuple[str, str]]:
@@ -99,8 +93,9 @@ def summary(samples: pd.DataFrame, solutions: pd.DataFrame, branches: pd.DataFra
             ("optima at nominal load", str(len(branches))),
             ("share of loads with two or more optima", _fmt_share(multi.mean() if n else float("nan"))),
             ("samples with a global label", str(int((samples.global_branch >= 0).sum())))]
-    for s in SPLITS:
-        rows.append((f"samples in {s}", str(int((samples.split == s).sum()))))
+    rows += [(f"samples in {s}", str(int((samples.split == s).sum()))) for s in SPLITS]
+    if "status" in samples:
+        rows += [(f"samples {st}", str(int((samples.status == st).sum()))) for st in STATUSES]
     if "certified" in samples:
         gap = samples.gap.dropna()
         rows += [("certified share", _fmt_share(samples.certified.mean() if n else float("nan"))),
@@ -306,7 +301,7 @@ def _where(r) -> str:
 
 
 def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
-    """Checks 2 to 4 of the module docstring."""
+    """Checks 2 to 4 of the module docstring (a sample's status included)."""
     out = []
     glob = solutions[solutions.label == "global"]
     for s, n in glob.groupby("sample").size().items():
@@ -338,6 +333,14 @@ def check_labels(samples: pd.DataFrame, solutions: pd.DataFrame) -> list[str]:
         want = samples.gap.le(CERTIFIED_GAP) & samples.gap.notna()
         for r in samples[samples.certified.astype(bool) != want].itertuples():
             out.append(f"{r.at_file} row {r.at_row} (sample {r.sample}): certified={r.certified} with gap {r.gap}")
+    if "status" in samples:
+        n_ok = solutions[solutions.status == "ok"].groupby("sample").size()
+        for r in samples.itertuples():
+            at, k = f"{r.at_file} row {r.at_row} (sample {r.sample})", int(n_ok.get(r.sample, 0))
+            if r.status not in STATUSES or (r.status == "ok") != (r.global_branch >= 0):
+                out.append(f"{at}: status {r.status!r} with global_branch {r.global_branch}")
+            if "n_optima" in samples and int(r.n_optima) != k:
+                out.append(f"{at}: n_optima {r.n_optima}, {k} solutions with status ok")
     return out
 
 
@@ -377,8 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         if i + 1 >= len(args):
             print("check_labels: --sha256 needs the SHA-256 of SHA256SUMS", file=sys.stderr)
             return 2
-        sha256 = args.pop(i + 1)
-        args.pop(i)
+        sha256, _ = args.pop(i + 1), args.pop(i)
     root = Path(args[0]) if args else Path(__file__).resolve().parent
     try:
         problems, rows = check(root, sha256)

@@ -12,6 +12,15 @@ from acopfbench.core.errors import ConfigError
 #: ``data.lagrangian_solve``: ``flat`` (every target from the fixed flat start) or ``continuation``.
 LAGRANGIAN_SOLVES = ("flat", "continuation")
 
+#: How :func:`acopfbench.data.trainset.training_set` meets a ``local_frac`` that the training samples with a strictly local
+#: solution cannot serve: ``shrink`` keeps the share exact on a smaller training set (samples
+#: without a local solution left out: the paper's sampler, with which every committed result was
+#: made); ``keep`` keeps every training sample and labels local every one that has a local
+#: solution, the share achieved below the one asked (the wide samplers' default, where a local
+#: optimum may exist on a part of the load range only).  Both warn and record
+#: ``local_frac_achieved``.
+LOCAL_SHORTFALL = ("shrink", "keep")
+
 #: The values of ``data.certificate`` (besides false and the legacy true).
 CERTIFICATE_CHOICES = ("soc", "sdp")
 

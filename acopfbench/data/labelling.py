@@ -130,10 +130,20 @@ def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetS
     tries: list[tuple[SolveResult, str]] = []
     for br in branches:
         res, attempt = _track(nlp, br, pd_, qd_, spec)
-        if br.index == 0 and not res.success:
+        if br.index == 0 and not res.success and not spec.every_start:  # from every start, the flat start is one
             res, attempt = nlp.solve(pd_, qd_, start="flat"), "flat"
         tries.append((res, attempt))
     return tries
+
+
+#: ``ipopt_status`` of a start not run because the sample's relaxation was proved infeasible first
+#: (labelling from every start with a rigorous certificate: no start can reach a feasible point).
+NOT_RUN_INFEASIBLE = "Not_Run_Relaxation_Infeasible"
+
+
+def not_run(nlp: ACOPF, pd_, qd_, start: str) -> SolveResult:
+    """The record of a start that was not run (:data:`NOT_RUN_INFEASIBLE`): no point, NaN arrays."""
+    return nlp.not_solved(pd_, qd_, NOT_RUN_INFEASIBLE, start)
 
 
 def extra_starts(spec: DatasetSpec, nlp: ACOPF, k: int) -> list[tuple[str, object]]:
@@ -169,23 +179,26 @@ def _branch_statuses(tries: list[tuple[SolveResult, str]], branches: list[Branch
     return results
 
 
-def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float) -> dict:
+def _bound(ctx: dict, spec: DatasetSpec, pd_, qd_) -> tuple[float, str, float, bool]:
+    """(lower bound or NaN, solver status, seconds, proved infeasible) of the sample's relaxation."""
+    kind = spec.certificate_kind
+    if kind == LEGACY_CERTIFICATE:
+        rel = ctx["soc"].solve(pd_, qd_)
+        return (rel.lower_bound if rel.success else np.nan), rel.status, rel.solve_time_s, False  # IPOPT's: no proof
+    res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
+    return ((res.lower_bound if res.success else np.nan), res.status, res.solve_time_s + res.verify_time_s,
+            bool(res.infeasible))
+
+
+def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float, bound=None) -> dict:
     """The certificate columns of one sample: ``lower_bound`` ($/h, NaN when none was obtained),
     ``gap = (f_global - lower_bound) / f_global``, ``certified`` (gap <= CERTIFIED_GAP),
     ``cert_relaxation`` (soc, sdp, or soc_ipopt for the legacy bound), ``cert_rigorous``,
     ``cert_status`` (the solver's status) and ``cert_time_s`` (solve, plus the exact proof for
-    a rigorous bound).  The legacy bound also keeps its historical ``soc_status``, ``soc_time_s``."""
+    a rigorous bound).  The legacy bound also keeps its historical ``soc_status``, ``soc_time_s``.
+    ``bound``: :func:`_bound`'s result where it was solved already."""
     kind = spec.certificate_kind
-    if kind == LEGACY_CERTIFICATE:
-        rel = ctx["soc"].solve(pd_, qd_)
-        lb = rel.lower_bound if rel.success else np.nan
-        status, t = rel.status, rel.solve_time_s
-        infeasible = False  # IPOPT's infeasibility is no proof
-    else:
-        res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
-        lb = res.lower_bound if res.success else np.nan
-        status, t = res.status, res.solve_time_s + res.verify_time_s
-        infeasible = bool(res.infeasible)
+    lb, status, t, infeasible = bound if bound is not None else _bound(ctx, spec, pd_, qd_)
     gap = (f_global - lb) / f_global if np.isfinite(f_global) and np.isfinite(lb) else np.nan
     out = {"lower_bound": lb, "gap": gap, "certified": bool(np.isfinite(gap) and gap <= CERTIFIED_GAP),
            "cert_relaxation": kind, "cert_rigorous": kind != LEGACY_CERTIFICATE, "cert_status": status,
@@ -198,7 +211,7 @@ def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float) -> dic
 
 
 def _sample_row(ctx: dict, spec: DatasetSpec, k, pd_, qd_, results, have_global: bool, g_branch: int,
-                n_ok: int) -> dict:
+                n_ok: int, bound=None) -> dict:
     """The samples-table row of sample ``k``, with its certificate when the spec asks for one.
     Labelled from every start, it also has ``n_optima`` (the distinct optima found) and ``status``:
     ``ok`` (an optimum found), ``infeasible`` (none, and the relaxation is proved infeasible, so the
@@ -207,7 +220,7 @@ def _sample_row(ctx: dict, spec: DatasetSpec, k, pd_, qd_, results, have_global:
     srow = {"sample": int(k), "pd": pd_, "qd": qd_, "n_ok": n_ok, "global_branch": g_branch,
             "f_global": f_global}
     if spec.certificate_kind:
-        srow.update(_certificate(ctx, spec, pd_, qd_, f_global))
+        srow.update(_certificate(ctx, spec, pd_, qd_, f_global, bound))
     if spec.every_start:
         srow["n_optima"] = n_ok
         srow["status"] = "ok" if n_ok else ("infeasible" if srow.pop("_infeasible", False) else "failed")
@@ -241,6 +254,14 @@ def _solution_row(k, b: int, res: SolveResult, attempt: str, status: str, have_g
     return row
 
 
+def certificate_first(spec: DatasetSpec) -> bool:
+    """Labelling from every start with a rigorous certificate: the relaxation is solved before any
+    start, and a load it proves infeasible runs none (each start's row says
+    :data:`NOT_RUN_INFEASIBLE`): at 1354 buses a start that fails on such a load costs 3-19 s
+    against the SOC proof's 0.7 s (README "Load samplers")."""
+    return spec.every_start and bool(spec.certificate_kind) and spec.certificate_kind != LEGACY_CERTIFICATE
+
+
 def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Label the samples ``indices``: (samples table, solutions table), see :mod:`acopfbench.data.dataset`.
 
@@ -253,17 +274,23 @@ def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[p
     nlp: ACOPF = ctx["acopf"]
     pds, qds = spec.loads(indices)
     sample_rows, sol_rows = [], []
+    first = certificate_first(spec)
     for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
-        tries = _solve_branches(nlp, branches, pd_, qd_, spec)
-        if spec.every_start:
-            tries += [(nlp.solve(pd_, qd_, start=start), name) for name, start in extra_starts(spec, nlp, k)]
+        bound = _bound(ctx, spec, pd_, qd_) if first else None
+        if bound is not None and bound[3]:  # proved infeasible: no start is run, each one recorded
+            tries = [(not_run(nlp, pd_, qd_, "continuation"), "warm") for _ in branches]
+            tries += [(not_run(nlp, pd_, qd_, name), name) for name, _ in extra_starts(spec, nlp, k)]
+        else:
+            tries = _solve_branches(nlp, branches, pd_, qd_, spec)
+            if spec.every_start:
+                tries += [(nlp.solve(pd_, qd_, start=start), name) for name, start in extra_starts(spec, nlp, k)]
         results = _branch_statuses(tries, branches)
         ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
         # by continuation alone, a sample has a global label only where the nominal global branch
         # reached its own optimum; from every start, the best optimum any start found
         have_global = bool(ok) and (spec.every_start or results[0][2] == "ok")
         g_branch = min(ok, key=lambda t: t[1].objective)[0] if have_global else -1
-        srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok))
+        srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok), bound)
         sample_rows.append(srow)
         for b, (res, attempt, status) in enumerate(results):
             sol_rows.append(_solution_row(k, b, res, attempt, status, have_global, g_branch, srow))

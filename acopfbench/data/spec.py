@@ -117,7 +117,10 @@ class DatasetSpec:
             "shard_size": self.shard_size,
         } | ({"modifications": self.net.modifications} if self.net.modifications else {}) | (
             {"label_starts": {"continuation": True, "flat": True, "random": self.random_starts,
-                              "random_sigma": "acopfbench.opf.start.RANDOM_START_SIGMA"}}
+                              "random_sigma": "acopfbench.opf.start.RANDOM_START_SIGMA",
+                              # 2: no flat retry of the global branch (the flat start is a start);
+                              # a load the relaxation proves infeasible first runs no start
+                              "version": 2}}
             if self.random_starts is not None else {})
 
     @property

@@ -1,7 +1,8 @@
 """Training and test sets of a labelled dataset with an exact share of strictly local labels.
 
 (:func:`training_set`, re-exported by :mod:`acopfbench.data.dataset`.)  The samples without a global
-label are skipped (counted in ``info``); the test split is always labelled global.
+label are skipped (counted in ``info``; ``keep_infeasible`` hands the infeasible and failed ones to
+the method apart, for infeasibility-detection work); the test split is always labelled global.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.core.errors import ConfigError, DatasetError
-from acopfbench.data.checks import _sizes, check_local_frac, check_test_frac, min_samples  # noqa: F401  (re-exported)
+from acopfbench.data.checks import (LOCAL_SHORTFALL, _sizes, check_local_frac, check_test_frac,  # noqa: F401  (re-exported)
+                                    min_samples)
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +38,13 @@ class TrainingSet:
     local_frac: float
     n_local: int
     info: dict
+    #: ``keep_infeasible``: the samples without a label (``status`` ``infeasible`` or ``failed``),
+    #: columns ``sample``, ``status``, ``pd``, ``qd``, split apart from the labelled ones
+    #: (:func:`unlabelled_split`); empty otherwise.  Never evaluated by the harness.
+    unlabelled_train: pd.DataFrame | None = None
+    unlabelled_test: pd.DataFrame | None = None
+
+
 
 
 def check_split(n: int, test_frac: float, case: str = "?", dropped: int = 0) -> tuple[int, int]:
@@ -107,16 +116,36 @@ def validation_split(n: int, val_frac: float, seed: int) -> tuple[np.ndarray, np
     return perm[:n_val], perm[n_val:]
 
 
+def unlabelled_split(samples: pd.DataFrame, seed: int, test_frac: float) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(train, test) of the samples without a global label whose ``status`` says why
+    (``infeasible``, ``failed``): permuted by ``numpy.random.default_rng([seed, 1])`` (a stream of
+    its own, so the labelled split does not move), the first ``round(test_frac * n)`` test."""
+    cols = ["sample", "status", "pd", "qd"]
+    if "status" not in samples:
+        empty = pd.DataFrame(columns=cols)
+        return empty, empty.copy()
+    un = samples[samples.status.isin(["infeasible", "failed"])][cols].reset_index(drop=True)
+    perm = np.random.default_rng([seed, 1]).permutation(len(un))
+    n_test = int(round(test_frac * len(un)))
+    return (un.iloc[perm[n_test:]].reset_index(drop=True), un.iloc[perm[:n_test]].reset_index(drop=True))
+
+
 def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_frac: float = 0.1,
-                 local_choice: str = "worst") -> TrainingSet:
-    """Exactly ``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
+                 local_choice: str = "worst", local_shortfall: str = "shrink",
+                 keep_infeasible: bool = False) -> TrainingSet:
+    """``round(local_frac * N_train)`` training samples carry a strictly local label (chosen
     with ``seed`` among the samples that have one), the rest the global one; the test split
     (``test_frac``) always carries the global label.  ``local_choice``: "worst" (the highest-cost
-    local solution, as the paper does for the 118-bus network) or "random"."""
+    local solution, as the paper does for the 118-bus network) or "random".  ``local_shortfall``
+    (:data:`LOCAL_SHORTFALL`): what happens when fewer training samples have a local solution
+    than the share asks.  ``keep_infeasible``: the unlabelled samples in ``unlabelled_train`` /
+    ``unlabelled_test``."""
     case = ds.meta.get("content", {}).get("case", "?")
     check_local_frac(local_frac)
     if local_choice not in ("worst", "random"):
         raise ConfigError(f"data.local_choice: local_choice must be 'worst' or 'random', got {local_choice!r}")
+    if local_shortfall not in LOCAL_SHORTFALL:
+        raise ConfigError(f"data.local_shortfall={local_shortfall!r}: expected one of {', '.join(LOCAL_SHORTFALL)}")
     ds.require_global()
     test_ids, train_ids, dropped, rng = draw_split(ds.samples, seed, test_frac, case)
     n_test = len(test_ids)
@@ -131,12 +160,22 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
     has_local = np.isin(train_ids, loc.index.to_numpy())
     n_split = len(train_ids)
     candidates = train_ids[has_local]
-    train_ids, n_local = _fit_local_share(train_ids, has_local, local_frac, rng, case)
+    if local_shortfall == "shrink":
+        train_ids, n_local = _fit_local_share(train_ids, has_local, local_frac, rng, case)
+    else:
+        n_local = min(int(round(local_frac * n_split)), len(candidates))
+        if local_frac > 0 and len(candidates) == 0:
+            _fit_local_share(train_ids, has_local, local_frac, rng, case)  # the same DatasetError
     n_train = len(train_ids)
     if n_train < n_split:
         log.warning("%s: only %d of %d training samples have a strictly local solution; local_frac=%s is kept "
                     "exact on %d training samples (%d samples without a local solution left out)",
                     case, len(candidates), n_split, local_frac, n_train, n_split - n_train)
+    elif n_local < int(round(local_frac * n_split)):
+        log.warning("%s: only %d of %d training samples have a strictly local solution; local_frac=%s asked for "
+                    "%d, so every one of them is labelled local: local_frac achieved %.4f "
+                    "(data.local_shortfall=keep; shrink keeps the share exact on a smaller training set)",
+                    case, len(candidates), n_split, local_frac, int(round(local_frac * n_split)), n_local / n_split)
     local_ids = set(rng.choice(candidates, size=n_local, replace=False).tolist()) if n_local else set()
     rows = []
     for sid in train_ids:
@@ -156,5 +195,11 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
     info = {"n_train": n_train, "n_test": int(n_test), "n_local": n_local, "local_frac": local_frac,
             "n_train_split": n_split, "train_left_out_without_local": n_split - n_train,
             "samples_without_global": dropped, "train_with_local_available": int(has_local.sum()),
-            "local_choice": local_choice, "seed": seed}
-    return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info)
+            "local_choice": local_choice, "seed": seed, "local_shortfall": local_shortfall,
+            "local_frac_achieved": n_local / n_train if n_train else float("nan")}
+    un_train = un_test = None
+    if keep_infeasible:
+        un_train, un_test = unlabelled_split(ds.samples, seed, test_frac)
+        info.update({"n_unlabelled_train": len(un_train), "n_unlabelled_test": len(un_test)})
+    return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info,
+                       unlabelled_train=un_train, unlabelled_test=un_test)

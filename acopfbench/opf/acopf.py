@@ -181,6 +181,16 @@ class ACOPF(PolarNLP):
         out = self.run(solver, **args)
         return self._result(out, pd, qd, start, self.merged_options(opts))
 
+    def not_solved(self, pd, qd, status: str, start: str) -> SolveResult:
+        """The record of a solve that was not run (``status`` says why): every array NaN, shaped
+        as a solve's, no iterations."""
+        pd, qd = self.loads(pd, qd)
+        nan = np.full(self.nx, np.nan)
+        out = IpoptOutcome(status=status, converged=False, x=nan, lam_x=nan.copy(),
+                           lam_g=np.full(len(self.lbg), np.nan), f=float("nan"), finite=False,
+                           iterations=0, solve_time_s=0.0)
+        return self._result(out, pd, qd, Start(start, nan), {})
+
     def _result(self, out: IpoptOutcome, pd, qd, start, opts) -> SolveResult:
         x, lam_g, lam_x = out.x, out.lam_g, out.lam_x
         va, vm, pg, qg = self.unpack(x)

@@ -8,6 +8,9 @@ random_starts: null    # null: each sample labelled by continuation of the nomin
 seed: 0
 test_frac: 0.1
 local_choice: worst    # which strictly local solution labels a local sample: worst | random
+local_shortfall: null  # too few local solutions for local_frac: shrink (exact share, smaller training set) |
+                       # keep (all of them local, the achieved share logged); null: shrink for uniform_per_bus, else keep
+keep_infeasible: false # true: the infeasible / failed samples reach the method apart (ts.unlabelled_train/test)
 lagrangian_variants: [faithful]   # targets stored per variant; a run adds its method's variant
 lagrangian_solve: null  # null: case_defaults (continuation for 118-bus, else flat): how the Lagrangian targets are minimised
 certificate: soc       # rigorous lower bound per sample: soc | sdp (chordal SDP) | false; true = legacy IPOPT SOC (not rigorous)
