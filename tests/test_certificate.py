@@ -332,3 +332,24 @@ def test_an_infeasible_relaxation_gives_no_bound(kind):
     assert nominal.success and not nominal.infeasible and nominal.lower_bound == pytest.approx(877.78, abs=0.01)
     _, gap, certified = Certifier(net, kinds=(kind,)).certify(900.0, net.pd * 1.4, net.qd * 1.4)
     assert math.isnan(gap) and not certified
+
+
+def test_a_bound_above_the_cost_ceiling_proves_infeasibility():
+    """A rigorous bound above the largest cost any dispatch within the generator limits can have
+    (cost_ceiling: convex quadratic costs, so each generator's maximum is at an end of its box)
+    proves the ACOPF infeasible: no bound reported, ``infeasible_by`` "bound".  Seen on
+    pglib_opf_case1354_pegase under glocal (sample 1: Clarabel NumericalError, bound 5.2e17
+    against a ceiling of 3.23e6); here the ceiling is lowered below WB2's nominal bound."""
+    from acopfbench.certify.conic import cost_ceiling
+    net = _shared("bukhsh/WB2.m")
+    per_gen = [max(np.polyval(net.cost[g][::-1], net.pmin[g]), np.polyval(net.cost[g][::-1], net.pmax[g]))
+               for g in range(net.n_gen)]
+    assert cost_ceiling(net) == pytest.approx(sum(per_gen), rel=1e-12)
+    rel = ConicRelaxation(net, "soc")
+    nominal = rel.solve()
+    assert nominal.success and not nominal.infeasible and nominal.infeasible_by == ""
+    assert nominal.lower_bound < rel.ceiling
+    rel.ceiling = nominal.lower_bound / 2
+    res = rel.solve()
+    assert res.infeasible and res.infeasible_by == "bound" and not res.success and math.isnan(res.lower_bound)
+    assert res.status == nominal.status  # Clarabel's own status is kept

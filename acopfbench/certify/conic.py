@@ -74,9 +74,12 @@ class CertificateResult:
     n_cones: int = 0
     bound_loss: float = float("nan")
     pg: np.ndarray = field(repr=False, default=None)
-    #: Clarabel proved the relaxation primal infeasible (status ``PrimalInfeasible``): since the
-    #: relaxation contains the ACOPF's feasible set, the ACOPF has no solution at these loads
+    #: the ACOPF is proved to have no solution at these loads: Clarabel proved the relaxation
+    #: primal infeasible (status ``PrimalInfeasible``; the relaxation contains the ACOPF's
+    #: feasible set), or the rigorous bound exceeds :func:`cost_ceiling` (no point within the
+    #: generator limits costs that much); ``infeasible_by`` says which ("status", "bound")
     infeasible: bool = False
+    infeasible_by: str = ""
 
     def summary(self) -> dict:
         return {"case": self.case, "kind": self.kind, "status": self.status, "success": self.success,
@@ -85,6 +88,16 @@ class CertificateResult:
                 "iterations": self.iterations, "solve_time_s": self.solve_time_s,
                 "verify_time_s": self.verify_time_s, "build_time_s": self.build_time_s,
                 "max_clique": self.max_clique, "n_cones": self.n_cones, "infeasible": self.infeasible}
+
+
+def cost_ceiling(net) -> float:
+    """The largest generation cost any dispatch within the generators' P limits can have ($/h), or
+    inf where a cost is not a convex polynomial of degree at most 2 (its maximum then not at an end
+    of the box).  A rigorous lower bound above it proves the ACOPF infeasible."""
+    c = np.asarray(net.cost, float)
+    if c.shape[1] > 3 or (c.shape[1] == 3 and np.any(c[:, 2] < 0)):
+        return float("inf")
+    return float(np.sum(np.maximum(net.gen_cost(np.asarray(net.pmin, float)), net.gen_cost(np.asarray(net.pmax, float)))))
 
 
 def relaxation_settings(kind: str, settings: dict | None = None) -> dict:
@@ -177,6 +190,7 @@ class ConicRelaxation:
         #: the generators' constant costs, summed exactly in the proof (``c0`` is their float sum)
         self.c0_terms = np.asarray(coef[:, 0], float) if coef.shape[1] > 0 else np.zeros(0)
         self.c0 = float(np.sum(self.c0_terms))
+        self.ceiling = cost_ceiling(self.net)
         self.c1 = np.zeros(self.nx)
         self.c2 = np.zeros(self.nx)
         if coef.shape[1] > 1:
@@ -310,12 +324,16 @@ class ConicRelaxation:
         # AlmostPrimalInfeasible proves nothing
         infeasible = status == "PrimalInfeasible"
         ok = bool(np.isfinite(lb)) and status not in INFEASIBLE_STATUSES
+        by = "status" if infeasible else ""
+        if ok and lb > self.ceiling * (1 + 1e-9) + 1e-6:  # a bound no feasible point can reach
+            infeasible, ok, by = True, False, "bound"
         return CertificateResult(
             kind=self.kind, status=status, success=ok, lower_bound=lb if ok else float("nan"),
             solver_objective=fx, solver_dual_objective=dual, iterations=int(sol.iterations),
             solve_time_s=float(sol.solve_time), verify_time_s=t_verify, build_time_s=self.build_time_s,
             settings=self.settings(), case=self.net.name, max_clique=self.max_clique, n_cones=self.n_cones,
             bound_loss=dual - lb if ok else float("nan"), pg=x[self.i_pg], infeasible=infeasible,
+            infeasible_by=by,
         )
 
 

@@ -186,7 +186,8 @@ def _bound(ctx: dict, spec: DatasetSpec, pd_, qd_) -> tuple[float, str, float, b
         rel = ctx["soc"].solve(pd_, qd_)
         return (rel.lower_bound if rel.success else np.nan), rel.status, rel.solve_time_s, False  # IPOPT's: no proof
     res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
-    return ((res.lower_bound if res.success else np.nan), res.status, res.solve_time_s + res.verify_time_s,
+    status = res.status + ("; bound above the cost ceiling: infeasible" if res.infeasible_by == "bound" else "")
+    return ((res.lower_bound if res.success else np.nan), status, res.solve_time_s + res.verify_time_s,
             bool(res.infeasible))
 
 
