@@ -21,33 +21,18 @@ The package is layered; each subpackage is one layer and imports only from the l
 
 The command modules keep their short names for ``python -m``: ``python -m acopfbench.solve`` runs
 :mod:`acopfbench.app.solve` (likewise ``discover``, ``build_data``, ``export``, ``report``, ``atlas``,
-``main_job``); :data:`COMMANDS` maps each to its module.
+``main_job``): each is a module of a few lines here, ``acopfbench/<command>.py``, above the app
+layer; :data:`COMMANDS` maps each to the module it runs.
+
+Importing the package (or any module of it) sets nothing: the entry points set one solver thread
+per process (:mod:`acopfbench.core.threads`).  :data:`__version__` is
+:data:`acopfbench.core.versions.__version__`.
 """
 
-import importlib.abc
-import importlib.util
-import sys
+from acopfbench.core.versions import __version__
 
-__version__ = "0.1.0"
-
-from acopfbench.core.threads import one_thread_per_process  # noqa: E402
-
-one_thread_per_process()
-
-#: ``python -m acopfbench.<name>`` -> the module it runs
+#: ``python -m acopfbench.<name>`` (the module ``acopfbench/<name>.py``) -> the module it runs
 COMMANDS = {name: f"acopfbench.app.{name}" for name in
             ("solve", "discover", "build_data", "export", "report", "atlas", "main_job")}
 
-
-class _CommandFinder(importlib.abc.MetaPathFinder):
-    """Finds ``acopfbench.<command>`` (for ``python -m``) as the file of ``acopfbench.app.<command>``."""
-
-    def find_spec(self, fullname, path=None, target=None):
-        if not fullname.startswith("acopfbench.") or fullname[len("acopfbench."):] not in COMMANDS:
-            return None
-        real = importlib.util.find_spec(COMMANDS[fullname[len("acopfbench."):]])
-        return importlib.util.spec_from_file_location(fullname, real.origin)
-
-
-if not any(isinstance(f, _CommandFinder) for f in sys.meta_path):
-    sys.meta_path.append(_CommandFinder())
+__all__ = ["COMMANDS", "__version__"]

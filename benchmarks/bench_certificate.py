@@ -3,7 +3,7 @@
 For each network and relaxation (``soc``: Jabr / PowerModels SOCWR; ``sdp``: the chordal SDP
 relaxation; ``soc_ipopt``: acopfbench.certify.relaxation's IPOPT bound, not rigorous, for comparison) one
 fresh interpreter builds the relaxation and bounds the nominal load and ``--samples`` loads of the
-dataset sampler (``acopfbench.data.dataset.sample_loads``, the case's default variation, seed 0); the
+dataset sampler (``acopfbench.data.labelling.sample_loads``, the case's default variation, seed 0); the
 global label of each load is the ACOPF from the flat start.  Reported: the largest gap
 ``(f_global - f_lower) / f_global`` over the loads and the nominal one, how many are certified
 (gap <= 1e-4), the build time, the median solver time (Clarabel's / IPOPT's own), the median time
@@ -28,6 +28,8 @@ import sys
 import time
 from pathlib import Path
 
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one IPOPT thread (importing acopfbench sets nothing: core/threads.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -47,7 +49,7 @@ def one(case: str, kind: str, n_samples: int) -> dict:
 
     from acopfbench.opf.acopf import ACOPF
     from acopfbench.grid.cases import case_defaults, load_case
-    from acopfbench.data.dataset import sample_loads
+    from acopfbench.data.labelling import sample_loads
     from acopfbench.certify.relaxation import SOCRelaxation
 
     net = load_case(case)
@@ -62,7 +64,7 @@ def one(case: str, kind: str, n_samples: int) -> dict:
     if kind == "soc_ipopt":
         rel = SOCRelaxation(net)
     else:
-        from acopfbench.certify.certificate import ConicRelaxation
+        from acopfbench.certify.conic import ConicRelaxation
         rel = ConicRelaxation(net, kind)
     build = time.perf_counter() - t0
     gaps, solve_t, verify_t, statuses = [], [], [], []
@@ -134,7 +136,7 @@ def main() -> None:
         f"{platform.python_version()}, Clarabel {clarabel.__version__}, CasADi {casadi.__version__}, numpy "
         f"{numpy.__version__}; OMP_NUM_THREADS={env['OMP_NUM_THREADS']}; 1-minute load average {load:.1f} at the end",
         f"- command: `{cmd}`",
-        f"- loads: the nominal load and {args.samples} loads of `dataset.sample_loads` (the case's default "
+        f"- loads: the nominal load and {args.samples} loads of `labelling.sample_loads` (the case's default "
         "variation, seed 0); global label = ACOPF from the flat start; gap = (f_global - f_lower) / f_global, "
         "certified when <= 1e-4.",
         "- times: build = constructing the relaxation; solve = the solver's own time (Clarabel `solve_time`, "

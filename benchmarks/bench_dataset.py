@@ -35,7 +35,8 @@ import psutil  # noqa: E402
 from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
 from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 from acopfbench.app.schema import DataConfig  # noqa: E402
-from acopfbench.data.dataset import DatasetSpec, build_dataset  # noqa: E402
+from acopfbench.data.dataset import build_dataset  # noqa: E402
+from acopfbench.data.spec import DatasetSpec  # noqa: E402
 
 
 class PeakRSS(threading.Thread):

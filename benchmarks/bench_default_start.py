@@ -4,7 +4,7 @@
 
 For the bundled networks 22, 39, 118 and, where present, pglib_opf_case300_ieee (under
 ``$ACOPFBENCH_CASES/pglib``, default ``../shared/cases/pglib`` from the repository root), ``n``
-loads sampled +-1 % per bus (:func:`acopfbench.data.dataset.sample_loads`, seed 0) are solved from the
+loads sampled +-1 % per bus (:func:`acopfbench.data.labelling.sample_loads`, seed 0) are solved from the
 ``flat`` and from the ``default`` start (every variable at its bounds' midpoint,
 :func:`acopfbench.opf.start.default_start`) under the same IPOPT options.  Reported per network:
 convergence of each start, the objective gap between the two where both converged (largest
@@ -30,9 +30,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.opf.acopf import ACOPF, make_start  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.opf.start import make_start  # noqa: E402
 from acopfbench.grid.cases import load_case  # noqa: E402
-from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.data.labelling import sample_loads  # noqa: E402
 from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 
 PGLIB = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "pglib"

@@ -17,11 +17,13 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one IPOPT thread (importing acopfbench sets nothing: core/threads.py)
 
-from acopfbench.grid.cases import load_case
-from acopfbench.learning.models import MLPRegressor, TrainConfig
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from acopfbench.grid.cases import load_case  # noqa: E402
+from acopfbench.learning.models import MLPRegressor, TrainConfig  # noqa: E402
 
 
 def main() -> int:

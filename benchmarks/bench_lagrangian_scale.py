@@ -34,9 +34,10 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
 
-from acopfbench.opf.acopf import ACOPF, warm_start  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.opf.start import warm_start  # noqa: E402
 from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.data.labelling import sample_loads  # noqa: E402
 from acopfbench.opf.lagrangian import PartialLagrangian  # noqa: E402
 from acopfbench.tracking.provenance import cpu_model  # noqa: E402
 from acopfbench.opf.start import WARM_START_OPTIONS  # noqa: E402

@@ -47,7 +47,7 @@ import pandas as pd  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from acopfbench.opf.acopf import WARM_START_OPTIONS, Start  # noqa: E402
+from acopfbench.opf.start import WARM_START_OPTIONS, Start  # noqa: E402
 from acopfbench.data.state import stack_state  # noqa: E402
 
 RESULTS_JSON = ROOT / "benchmarks" / "scale_results.json"
@@ -122,7 +122,7 @@ def study(cfg, n_loads: int) -> list[dict]:
     from acopfbench.grid.cases import load_case
     from acopfbench.learning.train_config import TrainConfig
     from acopfbench.data.trainset import training_set
-    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.bench.run_data import get_dataset
     from acopfbench.learning.methods import Context, get_method
     from acopfbench.learning.methods.regression_pd import START_PRESETS
 

@@ -21,9 +21,10 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
 
-from acopfbench.opf.acopf import NEAR_START_OPTIONS, ACOPF, primal_start, warm_start  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.opf.start import NEAR_START_OPTIONS, primal_start, warm_start  # noqa: E402
 from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.data.dataset import sample_loads  # noqa: E402
+from acopfbench.data.labelling import sample_loads  # noqa: E402
 from acopfbench.opf.lagrangian import make_lagrangian  # noqa: E402
 
 

@@ -8,12 +8,15 @@ every converged start under tighter tolerances: objective 1e-6 (ours) / 1e-8 / 1
 import glob
 import os
 from pathlib import Path
-import numpy as np
 
-from acopfbench.grid.cases import load_case
-from acopfbench.opf.acopf import ACOPF
-from acopfbench.discovery.search import discover
-from acopfbench.discovery.runner import _read, to_result
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one IPOPT thread (importing acopfbench sets nothing: core/threads.py)
+
+import numpy as np  # noqa: E402
+
+from acopfbench.grid.cases import load_case  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.discovery.search import discover  # noqa: E402
+from acopfbench.discovery.runner import _read, to_result  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = str(ROOT / "runs" / "case39mod2-starts")
 BUKHSH = Path(os.environ.get("ACOPFBENCH_CASES", ROOT.parent / "shared" / "cases")) / "bukhsh"

@@ -25,10 +25,12 @@ os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
 
-from acopfbench.opf.acopf import ACOPF, primal_start, warm_start  # noqa: E402
+from acopfbench.opf.acopf import ACOPF  # noqa: E402
+from acopfbench.opf.start import primal_start, warm_start  # noqa: E402
 from acopfbench.grid.cases import case_defaults, load_case  # noqa: E402
-from acopfbench.data.dataset import sample_loads  # noqa: E402
-from acopfbench.discovery.search import discover, fundamental_cycles  # noqa: E402
+from acopfbench.data.labelling import sample_loads  # noqa: E402
+from acopfbench.discovery.search import discover  # noqa: E402
+from acopfbench.discovery.cycles import fundamental_cycles  # noqa: E402
 from acopfbench.opf.lagrangian import VARIANTS, make_lagrangian  # noqa: E402
 
 

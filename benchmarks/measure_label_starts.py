@@ -5,12 +5,14 @@ with each random start; prints one JSON line (README "Load samplers").
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/measure_label_starts.py CASE N K [CACHE]
 """
-import json, sys, time
-import numpy as np
-from acopfbench.grid.cases import load_case
-from acopfbench.data.spec import DatasetSpec
-from acopfbench.data.samplers import make_sampler
-from acopfbench.data.dataset import build_dataset
+import json, os, sys, time
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one IPOPT thread (importing acopfbench sets nothing: core/threads.py)
+
+import numpy as np  # noqa: E402
+from acopfbench.grid.cases import load_case  # noqa: E402
+from acopfbench.data.spec import DatasetSpec  # noqa: E402
+from acopfbench.data.samplers import make_sampler  # noqa: E402
+from acopfbench.data.dataset import build_dataset  # noqa: E402
 case, n, k = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 net = load_case(case)
 spec = DatasetSpec(net, n_samples=n, shard_size=max(1, n // 4), random_starts=k, lagrangian_variants=(),

@@ -1,7 +1,7 @@
 # acopfbench primary config: `python -m acopfbench method=lagrangian case=118 local_frac=1.0`
 defaults:
   - base_config          # structured schema (acopfbench/app/schema.py): typos fail at start-up
-  - method: lagrangian   # lagrangian | baker2020 | flat | random | regression | iterative | oracle | lagrangian_relabel | label_free | a plugin's
+  - method: lagrangian   # a file of conf/method/ (a built-in method: acopfbench/learning/methods/) or a plugin's
   - model: mlp           # the networks' architecture and training
   - data: default        # dataset size, load variation, Lagrangian variants, certificate, cache
   - solver: ipopt        # IPOPT options shared by every final solve and its paired baselines

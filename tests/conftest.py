@@ -23,9 +23,15 @@ import signal
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-import pytest
-import scipy.sparse as sp
+from acopfbench.core.threads import one_thread_per_process
+
+# as the entry points do (importing acopfbench sets nothing): one IPOPT thread in this process and
+# in the pools it starts, set before numpy, casadi or torch is loaded; `make test` sets it as well
+one_thread_per_process()
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CASES_DIR = Path(os.environ.get("ACOPFBENCH_CASES", REPO.parent / "shared" / "cases"))

@@ -1,5 +1,5 @@
 """Test helper: apply a point of an experiment's ``grid`` in process, as the grid sweeper's job for
-that point composes it (``test_config.py`` and ``test_sweeper.py`` compare the two)."""
+that point composes it (``test_schema.py`` and ``test_grid_sweeper.py`` compare the two)."""
 
 from __future__ import annotations
 
@@ -23,11 +23,11 @@ def _method_yaml(name: str):
 
 def _apply_grid_point(cfg: DictConfig) -> None:
     """Set ``cfg`` to point ``grid_point`` of its ``grid`` (case, method group option, local_frac):
-    the config that the grid sweeper's job for that point composes to (``tests/test_config.py``
+    the config that the grid sweeper's job for that point composes to (``tests/test_schema.py``
     compares the two)."""
     if cfg.get("grid_point") is None:
         return
-    from acopfbench.app.schema import MethodConfig
+    from acopfbench.app.schema import method_group
     if not 0 <= int(cfg.grid_point) < len(cfg.grid):
         raise ValueError(f"grid_point={cfg.grid_point} is outside the grid (0..{len(cfg.grid) - 1})")
     point = dict(cfg.grid[int(cfg.grid_point)])
@@ -35,6 +35,6 @@ def _apply_grid_point(cfg: DictConfig) -> None:
     method = _method_yaml(name)
     if method is None:
         raise ValueError(f"grid point {cfg.grid_point}: no method config {name!r}")
-    cfg.method = OmegaConf.merge(OmegaConf.structured(MethodConfig), method, point.pop("method_params", {}))
+    cfg.method = OmegaConf.merge(method_group(), method, point.pop("method_params", {}))
     for k, v in point.items():
         OmegaConf.update(cfg, k, v, merge=True)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from acopfbench.grid import matpower as mp
-from acopfbench.opf.acopf import (ACOPF, NEAR_START_OPTIONS, Start, StartError, flat_start, lmp_mwh,
-                              primal_start)
+from acopfbench.opf.acopf import ACOPF, lmp_mwh
+from acopfbench.opf.start import NEAR_START_OPTIONS, Start, StartError, flat_start, primal_start
 from acopfbench.grid.network import read_network
 
 from tests.conftest import (BASE_MATPOWER, BUKHSH, MIPS_S, PGLIB, case_files, pypower_ppc, pypower_runopf,

@@ -13,12 +13,13 @@ import pytest
 from omegaconf import OmegaConf
 
 from acopfbench.reporting import atlas_inputs as ar
+from acopfbench.reporting.paper_report import method_label
 from acopfbench.app.atlas import parse_args
 from acopfbench.reporting.run_reader import latest
 from acopfbench.reporting import atlas_table as atlas
 from acopfbench.core.errors import ConfigError
 
-from tests.test_sweeper import CONF_DIR, compose_sweep
+from tests.test_grid_sweeper import CONF_DIR, compose_sweep
 
 TRAINED = ("lagrangian", "lagrangian[diffbound]", "baker2020", "regression", "lagrangian_relabel")
 # the issue's table (eleven archive networks) and the bundled case39, written out independently
@@ -38,7 +39,7 @@ def atlas_grid() -> list[dict]:
 
 
 def _label(point: dict) -> str:
-    return ar.method_label({"method": point["method"], "method.variant": point.get("method.variant")})
+    return method_label({"method": point["method"], "method.variant": point.get("method.variant")})
 
 
 def test_atlas_grid_holds_every_network_method_and_fraction(monkeypatch):
@@ -242,6 +243,7 @@ def _atlas_store(tmp_path_factory, root: Path, commit: str) -> str:
     return uri
 
 
+@pytest.mark.slow  # about 5 s: in make test-slow to keep make test under 3 min
 def test_a_commit_tag_that_reads_as_an_option_never_reaches_git(tmp_path_factory, tmp_path, caplog):
     """A job whose ``mlflow.source.git.commit`` is ``--output=<file>``: git was handed it as an
     option and overwrote the file; now the tag is no commit id, reported as unknown with a warning,

@@ -17,7 +17,8 @@ import pytest
 from acopfbench.core.errors import InputError
 from acopfbench.grid import cases
 from acopfbench.grid.matpower import MatpowerParseError, read_case
-from acopfbench.grid.network import NetworkError, read_network
+from acopfbench.grid.network import read_network
+from acopfbench.core.errors import NetworkError
 
 CASES = Path(cases.__file__).resolve().parent
 CASE22, CASE39 = CASES / "case22loop.m", CASES / "case39.m"

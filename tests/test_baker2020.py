@@ -17,7 +17,7 @@ from hydra import compose, initialize_config_dir
 from acopfbench.opf.acopf import ACOPF
 from acopfbench.grid.cases import load_case
 from acopfbench.app.schema import register
-from acopfbench.data.dataset import sample_loads
+from acopfbench.data.labelling import sample_loads
 from acopfbench.core.errors import ConfigError
 from acopfbench.learning.methods import Context, get_method
 from acopfbench.learning.methods.baker2020 import LABEL_MARGIN, MIN_MARGIN, OUTPUT_MAPS, output_interval
@@ -95,6 +95,7 @@ def _run(net, train, test, output_map):
     return ratio, conv
 
 
+@pytest.mark.slow  # about 5 s: in make test-slow to keep make test under 3 min
 def test_labels_map_resolves_unbounded_generators(case30loopmod):
     net, train, test = case30loopmod
     ratio, conv = _run(net, train, test, "labels")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from omegaconf import OmegaConf
 
 from acopfbench.grid.cases import case_defaults
-from acopfbench.app.cli import config_path
+from acopfbench.core.confpath import config_path
 
 
 def test_case_defaults_read_from_the_primary_config():

@@ -17,11 +17,15 @@ import pytest
 
 from acopfbench.opf.acopf import ACOPF
 from acopfbench.grid.cases import load_case
-from acopfbench.certify.certificate import (CERTIFIED_GAP, Certifier, ConicRelaxation, _into_soc, _psd_factor, certify,
-                                    chordal_cliques, suboptimality)
-from acopfbench.data.dataset import sample_loads
+from acopfbench.certify.certificate import Certifier, certify, suboptimality
+from acopfbench.certify.cones import chordal_cliques
+from acopfbench.certify.conic import ConicRelaxation
+from acopfbench.certify.proof import _into_soc, _psd_factor
+from acopfbench.core.tolerances import CERTIFIED_GAP
+from acopfbench.data.labelling import sample_loads
 from acopfbench.core.errors import CertificateError, InputError
-from acopfbench.certify.relaxation import RelaxationError, SOCRelaxation, optimality_gap
+from acopfbench.certify.relaxation import SOCRelaxation, optimality_gap
+from acopfbench.certify.wspace import RelaxationError
 
 from tests.conftest import PGLIB_BASELINE, shared_network as _shared
 

@@ -218,7 +218,8 @@ def test_a_method_within_its_limit_runs_and_a_long_predict_says_it_still_runs(pl
 
 @pytest.mark.parametrize("value", ["0", "-1", "inf"])
 def test_method_timeout_must_be_positive(plugin_on_path, cache_dir, tmp_path, value):
-    with pytest.raises(ConfigError, match=rf"^method.timeout_s={float(value)!r}: expected a finite number > 0$"):
+    # the value as given (an open method group keeps the integer 0 an integer)
+    with pytest.raises(ConfigError, match=rf"^method.timeout_s={value}: expected a finite number > 0$"):
         run(_cfg(cache_dir, "flat", f"method.timeout_s={value}"), tmp_path, progress=False)
     assert not (tmp_path / "metrics.json").exists()
 

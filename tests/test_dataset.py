@@ -30,12 +30,12 @@ import acopfbench.data.sharding as sharding
 import acopfbench.data.spec as dataspec
 import acopfbench.data.labelling as labelling
 import acopfbench.certify.relaxation as relaxation
-from acopfbench.opf.acopf import warm_start
+from acopfbench.opf.start import warm_start
 from acopfbench.grid.cases import load_case
 from acopfbench.data import (Branch, DatasetSpec, DatasetStore, LabelledDataset, build_dataset, check_split,
                              label_samples, lagrangian_targets, sample_loads, training_set)
 from acopfbench.core.errors import CacheIntegrityError, ConfigError, DatasetError
-from acopfbench.data.store import MANIFEST
+from acopfbench.data.manifest import MANIFEST
 
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
 N, SHARD = 20, 10
@@ -279,7 +279,7 @@ def test_larger_dataset_adds_only_new_shards(built, cache_copy, shard_calls, mon
 def test_new_variant_adds_only_target_files(built, cache_copy, shard_calls, monkeypatch):
     """Asking for another Lagrangian variant computes only its target files: labels are reused."""
     cache, root = cache_copy
-    monkeypatch.setattr(dataset, "label_samples", lambda *a, **k: pytest.fail("labels recomputed"))
+    monkeypatch.setattr(sharding, "label_samples", lambda *a, **k: pytest.fail("labels recomputed"))
     before = _mtimes(root)
     ds2 = build_dataset(dataclasses.replace(built.spec, lagrangian_variants=("faithful", "diffbound")),
                         cache_dir=cache, n_jobs=1, progress=False)
@@ -664,7 +664,7 @@ def test_corrupted_shard_is_reported_and_rebuilt(built, cache_copy, shard_calls,
 
 def test_corrupted_target_file_recomputes_only_targets(built, cache_copy, caplog, monkeypatch):
     cache, root = cache_copy
-    monkeypatch.setattr(dataset, "label_samples", lambda *a, **k: pytest.fail("labels recomputed"))
+    monkeypatch.setattr(sharding, "label_samples", lambda *a, **k: pytest.fail("labels recomputed"))
     path = root / f"shard-00000.lag-faithful-{built.spec.variant_key('faithful')}.parquet"
     _rewrite_scaled(path, column="lag_faithful_iterations", factor=2)
     with caplog.at_level(logging.WARNING):
@@ -859,7 +859,7 @@ def test_two_concurrent_build_processes(tmp_path, n, extra, hold):
     """Two build_data processes started together on one empty cache both exit 0, and the files
     equal a single build's (timing columns aside).  With ``hold`` the test holds the dataset
     folder's lock until both processes wait for it, so that they surely contend."""
-    from acopfbench.bench.experiment import dataset_spec, get_dataset
+    from acopfbench.bench.run_data import dataset_spec, get_dataset
     cfg = _compose(tmp_path / "single", "case=22", f"data.n_samples={n}", *extra)
     spec = dataset_spec(cfg, load_case("22"))
     shared = tmp_path / "shared" / f"{spec.net.name}-{spec.key()}"
@@ -982,7 +982,7 @@ def test_spec_rejects_degenerate_sizes(net22, monkeypatch, key, value):
 @pytest.mark.parametrize("override,key", [("data.n_samples=0", "data.n_samples"),
                                           ("data.shard_size=0", "data.shard_size")])
 def test_run_config_with_degenerate_size_fails_before_any_solve(tmp_path, monkeypatch, override, key):
-    from acopfbench.bench.experiment import dataset_spec
+    from acopfbench.bench.run_data import dataset_spec
     _no_work(monkeypatch)
     cfg = _compose(tmp_path, "case=22", override)
     with pytest.raises(ConfigError, match=key):
@@ -1019,7 +1019,7 @@ def test_training_set_refuses_empty_training_split(built):
 
 
 def test_min_samples():
-    from acopfbench.data.trainset import min_samples
+    from acopfbench.data.checks import min_samples
     assert min_samples(0.1) == 6  # round(0.5) = 0 test samples at n = 5
     for tf in (0.001, 0.01, 0.05, 0.1, 0.15, 0.2, 1 / 3, 0.5, 0.7, 0.9, 0.95):
         brute = next(n for n in range(1, 10_000) if 1 <= round(tf * n) <= n - 1)

@@ -4,11 +4,14 @@ processes holds the same solutions (objectives, voltages, labels; only IPOPT's t
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from acopfbench.grid.cases import load_case
-from acopfbench.data.dataset import DatasetSpec, build_dataset
+from acopfbench.data.dataset import build_dataset
+from acopfbench.data.spec import DatasetSpec
 
 distributed = pytest.importorskip("distributed")
 
@@ -66,3 +69,23 @@ def test_dask_workers_did_the_labelling(cluster, both):
 
 def test_dask_build_closes_its_client(both):
     assert both[2] is None
+
+
+def test_the_build_registered_the_one_thread_plugin(cluster, both):
+    """The build's client set up :class:`acopfbench.data.dask_plugin.OneThreadPerWorker` on every
+    worker (a cluster's workers do not inherit the building process's environment)."""
+    from distributed import Client
+    with Client(cluster.scheduler_address) as c:
+        seen = c.run(lambda dask_worker: ("acopfbench-one-thread" in dask_worker.plugins,
+                                          os.environ.get("OMP_NUM_THREADS")))
+    assert len(seen) == 2 and all(v == (True, "1") for v in seen.values()), seen
+
+
+def test_the_plugin_keeps_a_workers_own_setting(monkeypatch):
+    from acopfbench.data.dask_plugin import OneThreadPerWorker
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    OneThreadPerWorker().setup(None)
+    assert os.environ["OMP_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    OneThreadPerWorker().setup(None)
+    assert os.environ["OMP_NUM_THREADS"] == "2"

@@ -14,7 +14,8 @@ import pytest
 from acopfbench.discovery import strategies as discovery_starts
 from acopfbench.opf.acopf import ACOPF
 from acopfbench.grid.cases import load_case
-from acopfbench.discovery.search import DiscoverySettings, discover
+from acopfbench.discovery.search import discover
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.discovery.runner import run_tasks
 from acopfbench.discovery.strategies import STRATEGIES, Task, run_task
 from acopfbench.app.discover import ESCALATE_BELOW

@@ -71,7 +71,7 @@ PROBE_WORDS = {
 # make test keeps one probe of each kind (the typos through acopfbench, the island through
 # acopfbench-build-data); the others (the island inside an acopfbench run, after MLflow starts it:
 # 10 s; the settings probes, 5 s each; the typos through build-data) are in make test-slow
-FAST_PROBES = {("added-typo", "acopfbench"), ("override-typo", "acopfbench"), ("island", "acopfbench-build-data")}
+FAST_PROBES = {("override-typo", "acopfbench"), ("island", "acopfbench-build-data")}  # the rest: make test-slow
 
 
 @pytest.mark.parametrize("probe, words, name", [
@@ -145,3 +145,86 @@ def test_solve_takes_the_users_file_over_the_bundled_name(tmp_path):
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     assert out["source"] == "case22loop.m" and out["objective"] < 0.6 * 4538.8
+
+
+# ------------------------------------------------------------------------------------------------
+# python -m acopfbench.<command>, and the thread setting of every entry point
+# ------------------------------------------------------------------------------------------------
+
+#: what each ``python -m acopfbench.<command> --help`` prints (the Hydra apps: Hydra's help, 2-3 s each)
+HELP_WORDS = {"solve": "usage: acopfbench-solve", "discover": "usage: acopfbench-discover",
+              "build_data": "powered by Hydra", "export": "powered by Hydra", "report": "powered by Hydra",
+              "atlas": "python -m acopfbench.atlas", "main_job": "usage: python -m acopfbench.main_job"}
+
+
+def test_every_command_has_its_help_words():
+    from acopfbench import COMMANDS
+    assert set(HELP_WORDS) == set(COMMANDS)
+
+
+@pytest.mark.parametrize("name", [n if n not in ("build_data", "export", "report") else
+                                  pytest.param(n, marks=pytest.mark.slow) for n in HELP_WORDS])
+def test_python_m_command_help(tmp_path, name):
+    """``python -m acopfbench.<command> --help`` runs the app module's main (the module
+    ``acopfbench/<command>.py``), prints its help, exits 0 and writes nothing."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("OMP_NUM_THREADS", None)
+    p = subprocess.run([sys.executable, "-m", f"acopfbench.{name}", "--help"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert HELP_WORDS[name] in p.stdout, p.stdout[:500]
+    assert not any(tmp_path.iterdir())
+
+
+#: every entry function: the console scripts' targets, the ``python -m`` mains, the Hydra task
+#: functions (which a launcher's worker process runs)
+ENTRY_FUNCTIONS = [("acopfbench.app.main", "cli"), ("acopfbench.app.main", "main"),
+                   ("acopfbench.app.solve", "main"), ("acopfbench.app.discover", "main"),
+                   ("acopfbench.app.build_data", "main"), ("acopfbench.app.build_data", "_main"),
+                   ("acopfbench.app.export", "main"), ("acopfbench.app.report", "main"),
+                   ("acopfbench.app.atlas", "main"), ("acopfbench.app.main_job", "main")]
+
+
+def test_every_entry_point_sets_one_thread_first():
+    """Importing acopfbench sets no thread count: each entry function's first statement does
+    (:func:`acopfbench.core.threads.one_thread_per_process`), before anything loads casadi."""
+    import ast
+    from acopfbench import COMMANDS
+    listed = {(m, f) for m, f in ENTRY_FUNCTIONS}
+    assert set(SCRIPTS.values()) <= listed and {(m, "main") for m in COMMANDS.values()} <= listed
+    for module, fn in ENTRY_FUNCTIONS:
+        tree = ast.parse((REPO / (module.replace(".", "/") + ".py")).read_text())
+        node = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == fn)
+        body = node.body[1:] if ast.get_docstring(node) else node.body
+        first = body[0]
+        assert (isinstance(first, ast.Expr) and isinstance(first.value, ast.Call)
+                and getattr(first.value.func, "id", None) == "one_thread_per_process"), f"{module}.{fn}"
+
+
+def test_an_entry_point_sets_one_thread(monkeypatch, capsys):
+    from acopfbench.app import solve
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with pytest.raises(SystemExit) as exc:
+        solve.main(["--help"])
+    assert exc.value.code == 0 and os.environ["OMP_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the user's own setting is kept
+    with pytest.raises(SystemExit):
+        solve.main(["--help"])
+    assert os.environ["OMP_NUM_THREADS"] == "3"
+
+
+def test_importing_the_entry_points_loads_no_solver():
+    """The app modules and the command modules import no casadi, numpy or torch at module level, so
+    that the thread setting at the top of their main comes before those libraries read it; and
+    importing them, or a module of the layers, sets nothing."""
+    from acopfbench import COMMANDS
+    mods = ["acopfbench", "acopfbench.__main__", *(f"acopfbench.{c}" for c in COMMANDS), *COMMANDS.values(),
+            "acopfbench.app.main"]
+    code = (f"import importlib, os, sys\nfor m in {mods!r}: importlib.import_module(m)\n"
+            "print(sorted(k for k in ('casadi', 'numpy', 'torch') if k in sys.modules))\n"
+            "import acopfbench.data.spec\nprint(os.environ.get('OMP_NUM_THREADS'))\n")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("OMP_NUM_THREADS", None)
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert p.stdout.split("\n")[:2] == ["[]", "None"], p.stdout

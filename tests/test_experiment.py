@@ -15,7 +15,7 @@ from hydra import compose, initialize_config_dir
 
 from acopfbench.app.schema import register
 from acopfbench.bench.settings import check_run_settings
-from acopfbench.data.trainset import min_samples
+from acopfbench.data.checks import min_samples
 from acopfbench.core.errors import ConfigError, InputError
 
 REPO = Path(__file__).resolve().parents[1]

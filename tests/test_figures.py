@@ -51,7 +51,7 @@ def test_no_runs_gives_the_same_files(tmp_path):
 
 
 def test_39bus_bars_over_seeds(tmp_path):
-    from tests.test_seeds import acopf_instances
+    from tests.test_intervals import acopf_instances
     rng = np.random.default_rng(2)
     rows = []
     for method in ("lagrangian", "lagrangian_relabel"):

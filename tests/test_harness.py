@@ -12,9 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from acopfbench.opf.acopf import ACOPF, Start, flat_start
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.opf.start import Start, flat_start
 from acopfbench.grid.cases import load_case
-from acopfbench.data.dataset import sample_loads
+from acopfbench.data.labelling import sample_loads
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, Prediction, get_method
 from acopfbench.learning.methods.base import InstanceRecord, baseline_start, paired_random_start

@@ -17,7 +17,7 @@ from acopfbench.learning.methods import Context
 from acopfbench.learning.methods.label_free import LabelFree
 from acopfbench.learning.self_supervised import ACOPFResiduals, PointMap, SelfSupervisedConfig, SelfSupervisedOPF
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.data.dataset import sample_loads
+from acopfbench.data.labelling import sample_loads
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def test_training_cuts_the_violation_and_reads_only_loads(nlp22):
     assert va.shape == (3, net.n_bus) and np.all(np.isfinite(pg))
     # the method's fit sees only the loads: a training set without a single label column
     ctx = Context(net=net, acopf=nlp22, seed=0, train=TrainConfig(max_epochs=4, batch_size=32, device="cpu"))
-    method = LabelFree({"rounds": 2}, ctx)
+    method = LabelFree({"rounds": 2, "epochs": None, "batch_size": None}, ctx)  # null: the model group's
     train = pd.DataFrame({"sample": range(120), "pd": list(pds), "qd": list(qds)})
     info = method.fit(train)
     assert info["n_train"] == 120 and np.isfinite(info["violation_val_median"])

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from acopfbench.grid.cases import load_case
-from acopfbench.data.dataset import DatasetSpec, label_samples, nominal_branches
-from acopfbench.data.spec import certificate_choice
+from acopfbench.data.dataset import nominal_branches
+from acopfbench.data.labelling import label_samples
+from acopfbench.data.spec import DatasetSpec
+from acopfbench.data.checks import certificate_choice
 from acopfbench.core.errors import ConfigError, InputError
 from acopfbench.core.tolerances import CERTIFIED_GAP
 

@@ -12,7 +12,8 @@ import functools
 import numpy as np
 import pytest
 
-from acopfbench.opf.acopf import ACOPF, primal_start
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.opf.start import primal_start
 from acopfbench.grid.cases import load_case
 from acopfbench.opf.lagrangian import VARIANTS, PartialLagrangian, make_lagrangian
 

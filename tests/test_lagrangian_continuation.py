@@ -14,11 +14,11 @@ from acopfbench.opf.acopf import ACOPF
 from acopfbench.grid.cases import load_case
 from acopfbench.data.spec import DatasetSpec
 from acopfbench.core.errors import ConfigError
-from acopfbench.bench.experiment import case_settings
-from acopfbench.data.labelling import continued_minimiser
+from acopfbench.bench.run_data import case_settings
+from acopfbench.data.targets import continued_minimiser
 from acopfbench.opf.lagrangian import make_lagrangian
 
-from tests.test_config import compose_cfg
+from tests.test_schema import compose_cfg
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def net22():
 def test_flat_keys_unchanged_and_continuation_has_its_own(net22):
     flat = DatasetSpec(net22)
     assert flat.lagrangian_solve == "flat"
-    assert flat.variant_key("faithful") == "738ffbfed35a"  # as pinned in test_dataspec.py
+    assert flat.variant_key("faithful") == "738ffbfed35a"  # as pinned in test_spec.py
     assert "solve" not in flat.variant_content("faithful")
     cont = DatasetSpec(net22, lagrangian_solve="continuation")
     assert cont.key() == flat.key()  # the labels are the same; only the targets differ

@@ -76,3 +76,20 @@ def test_two_job_sweep_through_a_launcher(built_cache, tmp_path, launcher, extra
     assert "2 of 2 jobs finished" in out.stdout
     # the dataset was read from the shared cache, not rebuilt
     assert {p: p.stat().st_mtime_ns for p in files} == files
+
+
+def test_the_slurm_preset_composes_with_its_settings():
+    """``hydra/launcher=slurm`` (conf/hydra/launcher/slurm.yaml): submitit's Slurm launcher with one
+    CPU per job and OMP_NUM_THREADS=1 in the job's setup; a partition given on the command line
+    reaches it.  Composition only (no scheduler here)."""
+    from hydra import compose, initialize_config_dir
+
+    from acopfbench.app.schema import register
+    register()
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = compose("config", overrides=["hydra/launcher=slurm", "hydra.launcher.partition=cpu"],
+                      return_hydra_config=True)
+    la = cfg.hydra.launcher
+    assert la._target_.endswith("SlurmLauncher") and la.partition == "cpu"
+    assert la.cpus_per_task == 1 and "export OMP_NUM_THREADS=1" in list(la.setup)

@@ -1,11 +1,13 @@
 """One way of importing: the package's layers, written once here (:data:`LAYERS`, bottom to top), and
 the rules every module's imports must keep.
 
-A module may import from its own layer and the layers below it, never from a layer above; and no
-two modules import each other through any chain.  Every import counts: at module level, inside
+A module may import from its own layer and the layers below it, never from a layer above (the root
+package ``acopfbench`` and its modules, ``__main__`` and the ``python -m acopfbench.<command>``
+modules, sit above every layer: a layer's module imports nothing from them, not even
+``__version__``); and no two modules import each other through any chain.  Every import counts: at module level, inside
 functions (a deferred import is still a dependency), and under ``if TYPE_CHECKING:`` (a type-hint
 cycle is still a cycle of the design).  The tests at the bottom show the checks catch what they
-must: a planted upward import and a planted type-hint cycle.
+must: a planted upward import, a planted import of the root package and a planted type-hint cycle.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ PKG = REPO / "acopfbench"
 #: The layers, bottom to top: each may import only from itself and the ones before it.
 LAYERS = ("core", "grid", "opf", "certify", "discovery", "data", "learning", "tracking", "reporting", "bench",
           "app")
+#: The level of the root package and its own modules, above every layer.
+ROOT = len(LAYERS)
 
 
 def modules(pkg: Path = PKG) -> dict[str, Path]:
@@ -50,12 +54,15 @@ def imports_of(name: str, source: str, is_pkg: bool, known: set[str]) -> set[str
                 mod = node.module or ""
             found.add(mod)
             found.update(f"{mod}.{a.name}" for a in node.names)  # from pkg import submodule
+    # a name taken from the root package itself (``from acopfbench import __version__``) is an
+    # import of it, although every module's import loads it first
+    top = {m for m in found if m == PKG.name}
     # importing a.b.c imports a and a.b first; the packages enclosing ``name`` are already loading
     own = {".".join(name.split(".")[:k]) for k in range(1, name.count(".") + 1)}
     for m in list(found):
         parts = m.split(".")
         found.update(".".join(parts[:k]) for k in range(1, len(parts)))
-    return {m for m in found if m in known and m != name and m not in own}
+    return {m for m in found if m in known and m != name and (m not in own or m in top)}
 
 
 def import_graph(mods: dict[str, Path] | None = None, extra: dict[str, str] | None = None) -> dict[str, set[str]]:
@@ -69,10 +76,16 @@ def import_graph(mods: dict[str, Path] | None = None, extra: dict[str, str] | No
 
 
 def layer_of(name: str) -> int | None:
-    """The index of the layer module ``name`` belongs to; None for the root package and its
-    ``__main__`` (above every layer)."""
+    """The index of the layer module ``name`` belongs to; :data:`ROOT` for the root package and its
+    own modules (``__main__``, the command modules: above every layer); None outside the package."""
     parts = name.split(".")
-    return LAYERS.index(parts[1]) if len(parts) > 1 and parts[1] in LAYERS else None
+    if parts[0] != PKG.name:
+        return None
+    return LAYERS.index(parts[1]) if len(parts) > 2 or (len(parts) > 1 and parts[1] in LAYERS) else ROOT
+
+
+def level_name(level: int) -> str:
+    return LAYERS[level] if level < ROOT else "root"
 
 
 def upward_imports(graph: dict[str, set[str]]) -> list[str]:
@@ -83,7 +96,7 @@ def upward_imports(graph: dict[str, set[str]]) -> list[str]:
         for b in sorted(deps):
             lb = layer_of(b)
             if la is not None and lb is not None and lb > la:
-                bad.append(f"{a} ({LAYERS[la]}) -> {b} ({LAYERS[lb]})")
+                bad.append(f"{a} ({level_name(la)}) -> {b} ({level_name(lb)})")
     return bad
 
 
@@ -118,7 +131,19 @@ def test_every_subpackage_is_a_layer():
     subs = sorted(p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").is_file())
     assert subs == sorted(LAYERS)
     loose = sorted(p.name for p in PKG.iterdir() if p.suffix == ".py")
-    assert loose == ["__init__.py", "__main__.py"], f"modules outside the layers: {loose}"
+    from acopfbench import COMMANDS
+    commands = [f"{name}.py" for name in COMMANDS]
+    assert loose == sorted(["__init__.py", "__main__.py", *commands]), f"modules outside the layers: {loose}"
+
+
+def test_the_command_modules_only_run_their_app_module():
+    """``acopfbench/<command>.py`` (for ``python -m acopfbench.<command>``) imports its app module
+    and nothing else; the root package imports only the version from below."""
+    from acopfbench import COMMANDS
+    g = import_graph()
+    for name, target in COMMANDS.items():
+        assert g[f"acopfbench.{name}"] == {target, "acopfbench.app"}, name
+    assert g["acopfbench"] == {"acopfbench.core", "acopfbench.core.versions"}
 
 
 @pytest.mark.parametrize("layer", LAYERS)
@@ -146,11 +171,24 @@ def test_the_graph_sees_every_kind_of_import():
     assert {"acopfbench.grid.network", "acopfbench.core.errors", "acopfbench.certify.proof"} <= g["acopfbench.opf.probe"]
 
 
+def _probes(lines: list[str]) -> list[str]:
+    """The lines of the planted modules (the package's own are test_no_import_from_a_higher_layer's)."""
+    return [line for line in lines if ".probe" in line.split(" -> ")[0]]
+
+
 def test_a_planted_upward_import_fails():
     """A deferred import of the application layer from the solver layer is caught."""
     g = import_graph(extra={"acopfbench.opf.probe": "def f():\n    from acopfbench.app.cli import with_case\n"})
-    assert upward_imports(g) == ["acopfbench.opf.probe (opf) -> acopfbench.app (app)",
+    assert _probes(upward_imports(g)) == ["acopfbench.opf.probe (opf) -> acopfbench.app (app)",
                                  "acopfbench.opf.probe (opf) -> acopfbench.app.cli (app)"]
+
+
+def test_a_planted_import_of_the_root_package_fails():
+    """The root package is above every layer: a layer's module may not take ``__version__`` from it."""
+    g = import_graph(extra={"acopfbench.core.probe": "from acopfbench import __version__\n",
+                            "acopfbench.data.probe": "def f():\n    import acopfbench.solve\n"})
+    assert _probes(upward_imports(g)) == ["acopfbench.core.probe (core) -> acopfbench (root)",
+                                 "acopfbench.data.probe (data) -> acopfbench.solve (root)"]
 
 
 def test_a_planted_type_hint_cycle_fails():
@@ -159,4 +197,4 @@ def test_a_planted_type_hint_cycle_fails():
     g = import_graph(extra={"acopfbench.data.probe_a": hint.format("probe_b"),
                             "acopfbench.data.probe_b": hint.format("probe_a")})
     assert find_cycle(g) == ["acopfbench.data.probe_a", "acopfbench.data.probe_b", "acopfbench.data.probe_a"]
-    assert not upward_imports(g)
+    assert not _probes(upward_imports(g))

@@ -22,7 +22,7 @@ from acopfbench.reporting import leaderboard
 from acopfbench.reporting.paper_report import generate_leaderboard
 
 from tests.conftest import mlflow_store
-from tests.test_seeds import acopf_instances
+from tests.test_intervals import acopf_instances
 
 REPO = Path(__file__).resolve().parents[1]
 SEEDS5 = [0, 1, 2, 3, 4]

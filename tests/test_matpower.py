@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pytest
 
+from acopfbench.grid import matexpr
 from acopfbench.grid import matpower as mp
 from acopfbench.grid.matpower import MatpowerParseError, parse_case, read_case, write_case
 
@@ -125,11 +126,11 @@ def test_arithmetic_entries_case39mod3_case118mod1():
 
 def test_expression_subset():
     t = {"bus": np.array([[1.0, -2.0], [3.0, 4.0]])}
-    assert mp.evaluate("-5*4") == -20
-    assert mp.evaluate("2^3 - 1") == 7
-    assert mp.evaluate("Inf") == np.inf
-    np.testing.assert_array_equal(mp.evaluate("mpc.bus(:,2) < 0", t), [True, False])
-    np.testing.assert_array_equal(mp.evaluate("2.*mpc.bus(:,1)", t), [2.0, 6.0])
+    assert matexpr.evaluate("-5*4") == -20
+    assert matexpr.evaluate("2^3 - 1") == 7
+    assert matexpr.evaluate("Inf") == np.inf
+    np.testing.assert_array_equal(matexpr.evaluate("mpc.bus(:,2) < 0", t), [True, False])
+    np.testing.assert_array_equal(matexpr.evaluate("2.*mpc.bus(:,1)", t), [2.0, 6.0])
 
 
 def test_assignments_broadcast_and_select():
@@ -252,18 +253,18 @@ def test_utf8_comment_is_read(tmp_path):
 ], ids=["parentheses", "assignment", "table-entry", "unary-minus", "brackets"])
 def test_deep_nesting_is_a_parse_error_not_recursion(tmp_path, stmt, where):
     p = _write(tmp_path, TINY + stmt + "\n")
-    with pytest.raises(MatpowerParseError, match=f"{where}.*nested deeper than {mp.MAX_NESTING} levels") as exc:
+    with pytest.raises(MatpowerParseError, match=f"{where}.*nested deeper than {matexpr.MAX_NESTING} levels") as exc:
         read_case(p)
     _assert_at(exc, p, TINY_LINES + 1)
     assert len(str(exc.value)) - len(str(p)) < 400  # the 10000-character expression is shortened
 
 
 def test_nesting_up_to_the_limit_evaluates():
-    depth = mp.MAX_NESTING
-    assert mp.evaluate("(" * depth + "2" + ")" * depth) == 2
-    assert mp.evaluate("-" * depth + "3") == (-3 if depth % 2 else 3)
+    depth = matexpr.MAX_NESTING
+    assert matexpr.evaluate("(" * depth + "2" + ")" * depth) == 2
+    assert matexpr.evaluate("-" * depth + "3") == (-3 if depth % 2 else 3)
     with pytest.raises(ValueError, match="nested deeper"):
-        mp.evaluate("(" * (depth + 1) + "2" + ")" * (depth + 1))
+        matexpr.evaluate("(" * (depth + 1) + "2" + ")" * (depth + 1))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from acopfbench.learning import methods as methods_pkg
-from acopfbench.opf.acopf import Start, flat_start
+from acopfbench.opf.start import Start, flat_start
 from acopfbench.grid.cases import UnknownCaseError, load_case
 from acopfbench.app.schema import register
 from acopfbench.bench.experiment import run
@@ -196,12 +196,12 @@ class _HalfNaN(Method):
 
 
 def _register(monkeypatch, name, cls):
-    """Register a test method in this process, as a built-in method is: its class in the registry and
-    its settings in the settings check's list (``method_params.PARAMS``); its configuration is the
-    default ``method`` group (lagrangian's) with ``method.name`` overridden, so it takes those settings."""
-    from acopfbench.learning import method_params
-    monkeypatch.setitem(methods_pkg.METHODS, name, cls)
-    monkeypatch.setitem(method_params.PARAMS, name, method_params.PARAMS["lagrangian"])
+    """Register a test method in this process, as a built-in method is found: its class in the
+    registry (``METHODS.classes``, where the classes found in the package's modules are kept); its
+    configuration is the default ``method`` group (lagrangian's) with ``method.name`` overridden, so
+    its class declares that group's parameter (``variant``), as a built-in method declares its own."""
+    monkeypatch.setattr(cls, "param_defaults", {"variant": "faithful"})
+    monkeypatch.setitem(methods_pkg.METHODS.classes, name, cls)
 
 
 def test_start_holding_nan_fails_the_run_before_any_solve(cache_dir, tmp_path_factory, monkeypatch):

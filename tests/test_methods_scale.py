@@ -77,7 +77,7 @@ def test_regression_pd_primal_only_and_mlp(cache_dir, tmp_path_factory):
 
 
 def test_labels_keep_the_full_state(cache_dir, pd_run):
-    from acopfbench.bench.experiment import get_dataset
+    from acopfbench.bench.run_data import get_dataset
     net = load_case("22")
     _, ds = get_dataset(make_cfg(cache_dir, "method=regression_pd"), net, progress=False)
     nlp = ACOPF(net)

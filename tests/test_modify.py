@@ -17,6 +17,11 @@ def net22():
     return load_case("22")
 
 
+@pytest.fixture(scope="module")
+def net39():
+    return load_case("39")  # quadratic costs (case22loop's are linear already)
+
+
 def test_no_modification_is_the_network_itself(net22):
     assert apply_modifications(net22, None) is net22
     assert apply_modifications(net22, []) is net22
@@ -111,8 +116,36 @@ def test_the_parsed_case_carries_the_modifications(net22, tmp_path):
     write_case(m.case, tmp_path / "m.m", "modified")
     back = read_network(tmp_path / "m.m")
     assert back.fingerprint() == m.fingerprint()  # the file is the network solved, bit for bit
-    assert net22.case.tables["bus"][0, 11] != 1.1 or net22.case.tables["bus"][0, 12] != 0.9  # original intact
+    from acopfbench.grid import matpower as mp
+    assert net22.case.tables["bus"][0, mp.VMAX] != 1.1 or net22.case.tables["bus"][0, mp.VMIN] != 0.9  # original intact
     assert any("acopfbench modify" in s for s in m.case.modifications)
+
+
+#: One example of each kind of modification (a new kind in KINDS adds its line here).
+EXAMPLES = {"load": 0.9, "load_p": 1.1, "load_q": 0.5, "vm": [0.9, 1.1], "vmin": 0.92, "vmax": 1.08,
+            "vm_scale": [0.98, 1.02], "qmin": -3, "qmax": 300, "pg_scale": 1.5, "qg_scale": 0.8, "rate": 2,
+            "drop_line_limits": True, "linear_cost": True}
+
+
+def test_every_kind_has_an_example():
+    from acopfbench.grid.modify import KINDS
+    assert list(EXAMPLES) == list(KINDS)
+
+
+@pytest.mark.parametrize("kind", list(EXAMPLES))
+def test_each_kind_is_a_change_of_the_tables(net39, kind, tmp_path):
+    """Each kind changes the MATPOWER tables only, the network is the one they give (a file written
+    from them reads back bit for bit), and the original (network and tables) is untouched."""
+    from acopfbench.grid.matpower import write_case
+    from acopfbench.grid.network import from_case, read_network
+    before = net39.fingerprint(), {k: v.copy() for k, v in net39.case.tables.items()}
+    m = apply_modifications(net39, [{kind: EXAMPLES[kind]}])
+    assert m.fingerprint() != net39.fingerprint() and m.modifications == [{kind: EXAMPLES[kind]}]
+    assert from_case(m.case).fingerprint() == m.fingerprint()
+    write_case(m.case, tmp_path / "m.m", "modified")
+    assert read_network(tmp_path / "m.m").fingerprint() == m.fingerprint()
+    assert net39.fingerprint() == before[0]
+    assert all(np.array_equal(net39.case.tables[k], v) for k, v in before[1].items())
 
 
 # ------------------------------------------------------------------------------------------------

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from acopfbench.grid import matpower as mp
-from acopfbench.grid.network import NetworkError, from_case, read_network
+from acopfbench.grid.network import from_case, read_network
+from acopfbench.core.errors import NetworkError
 from acopfbench.grid.matpower import parse_case
 
 from tests.conftest import BASE_MATPOWER, PGLIB, requires_cases

@@ -74,3 +74,29 @@ def test_no_absolute_machine_path(folder):
             if _ABSOLUTE.search(line):
                 bad.append(f"{p.relative_to(REPO)}:{k}: {line.strip()[:100]}")
     assert not bad, "absolute machine paths:\n" + "\n".join(bad)
+
+
+def test_the_version_is_written_once_and_matches_pyproject():
+    import tomllib
+
+    import acopfbench
+    from acopfbench.core import versions
+    assert acopfbench.__version__ is versions.__version__
+    assert versions.__version__ == tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+
+
+@pytest.mark.slow  # a subprocess importing all of the package's modules (4-5 s): in make test-slow
+def test_importing_any_module_sets_no_thread_count():
+    """No module sets anything at import (the entry points set one thread per process,
+    :mod:`acopfbench.core.threads`): all of them imported, ``OMP_NUM_THREADS`` is still unset."""
+    import os
+    import subprocess
+    import sys
+    names = sorted(n for n in _modules() if not n.endswith("__main__"))
+    code = (f"import importlib, os\nfor m in {names!r}: importlib.import_module(m)\n"
+            "print(os.environ.get('OMP_NUM_THREADS'))\n")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("OMP_NUM_THREADS", None)
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert p.stdout.strip() == "None"

@@ -16,7 +16,8 @@ from acopfbench.opf.acopf import ACOPF
 from acopfbench.grid.cases import load_case
 from acopfbench.opf.formulation import ACModel
 from acopfbench.grid.network import read_network
-from acopfbench.certify.relaxation import RelaxationError, SOCRelaxation, optimality_gap
+from acopfbench.certify.relaxation import SOCRelaxation, optimality_gap
+from acopfbench.certify.wspace import RelaxationError
 
 from tests.conftest import CASES_DIR as SHARED
 from tests.conftest import PGLIB_BASELINE, shared_network as _shared

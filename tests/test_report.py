@@ -18,7 +18,8 @@ from scipy.optimize import brentq, minimize_scalar
 
 from acopfbench.core.errors import ReportError
 from acopfbench.reporting import paper_report as report
-from acopfbench.reporting.paper_report import TwoBus, generate
+from acopfbench.reporting.paper_report import generate
+from acopfbench.reporting.paper_figures import TwoBus, fig_2bus
 
 from tests.conftest import mlflow_store
 from tests.test_tracking import four_job_sweep  # noqa: F401  (the shared, session-cached sweep)
@@ -170,7 +171,7 @@ def test_geometry_figure_data_are_the_curves(generated):
 
 
 def test_fig_2bus_info_matches(tmp_path):
-    files, info = report.fig_2bus(tmp_path)
+    files, info = fig_2bus(tmp_path)
     assert files == ["fig_2bus_geometry.png", "fig_2bus_geometry.pdf", "fig_2bus_geometry.csv"]
     tb = TwoBus()
     (_, thg, mug), (_, thl, mul) = tb.solutions()
@@ -344,7 +345,7 @@ def seeded_sweep(tmp_path_factory):
 
     from acopfbench.bench import metrics
 
-    from tests.test_seeds import acopf_instances, pf_instances
+    from tests.test_intervals import acopf_instances, pf_instances
     root = tmp_path_factory.mktemp("seeded")
     uri = mlflow_store(tmp_path_factory, root / "mlflow.db")
     client = MlflowClient(tracking_uri=uri)

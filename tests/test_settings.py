@@ -50,7 +50,7 @@ def refusal(*overrides) -> str:
     ("model.device=tpu", "model.device='tpu': expected auto, cpu, cuda, cuda:N or mps"),
     ("model.seed=3", "model.seed=3: the networks are seeded with the run's seed=0; set seed=3 instead"),
     ("method.variant=foo", "method.variant='foo': expected one of faithful, box, diffbound, adaptive"),
-    ("method.output_map=bounds", "method.output_map='bounds': not a setting of method=lagrangian (its settings: variant)"),
+    ("+method.output_map=bounds", "method.output_map='bounds': not a setting of method=lagrangian (its settings: variant)"),
     ("method.name=lagrangain", "method.name='lagrangain': unknown method; valid: "),
     ("data.sampler.variation=1.5", "data.sampler.variation=1.5: expected a number < 1"),
     ("data.random_starts=-1", "data.random_starts=-1: expected an integer >= 0"),
@@ -61,7 +61,7 @@ def refusal(*overrides) -> str:
     ("parallel.n_jobs=0", "parallel.n_jobs=0: expected an integer other than 0"),
     ("++data.n_sampels=20", "data.n_sampels=20: no such setting; did you mean data.n_samples?"),
     ("+model.hiden=[3]", "model.hiden=[3]: no such setting; did you mean model.hidden?"),
-    ("+method.foo=1", "method.foo=1: no such setting; did you mean method.rho? (keys added with + or ++"),
+    ("+method.foo=1", "method.foo=1: not a setting of method=lagrangian (its settings: variant)"),  # its class's check
     ("+solver.ipopt.mu_stratgy=adaptive", "solver.ipopt.mu_stratgy='adaptive': IPOPT has no option 'mu_stratgy' "
                                           "(nearest: mu_strategy)"),
     ("+solver.ipopt.tol=-1", "solver.ipopt.tol=-1: not a valid setting of IPOPT's option tol; expected 0 < tol <= +inf"),
@@ -91,6 +91,22 @@ def test_the_old_variation_key_names_the_new_one():
         compose_cfg("data.variation=0.02")
     line = override_error_line(ei.value, RunConfig)
     assert line.startswith("data.variation is now data.sampler.variation") and "\n" not in line
+
+
+def test_another_methods_setting_or_a_typo_names_the_key():
+    """``method.output_map=bounds`` under method=lagrangian: Hydra refuses a key the selected method's
+    group does not have, in one line naming the key and the methods that have it; a typo of a
+    method's setting names the nearest (the keys the method classes declare)."""
+    from acopfbench.app.cli import override_error_line
+    from acopfbench.app.schema import RunConfig
+    lines = {}
+    for override in ("method.output_map=bounds", "method.varaint=box"):
+        with pytest.raises(Exception) as ei:
+            compose_cfg(override)
+        lines[override] = override_error_line(ei.value, RunConfig)
+    assert lines["method.output_map=bounds"] == ("method.output_map: not a setting of the selected method "
+                                                 "(output_map is a setting of method=baker2020)")
+    assert lines["method.varaint=box"].startswith("method.varaint: no such setting; did you mean method.variant?")
 
 
 def test_gpu_device_on_a_cpu_only_torch_is_refused():
@@ -169,14 +185,46 @@ def test_json_output_is_strict_json():
     assert text == '{"status": "Infeasible", "objective": null, "gap": null, "xs": [1.0, null]}'
 
 
-def test_method_settings_list_every_method_and_its_choices():
-    """The torch-free list of each method's settings (acopfbench/learning/method_params.py) names every
-    registered method, and its lists of choices are the methods' own."""
-    from acopfbench.learning.method_params import PARAMS, REGRESSION_PD_PRESETS, VARIANTS
-    from acopfbench.learning.methods import METHODS
-    from acopfbench.learning.methods.baker2020 import OUTPUT_MAPS
-    from acopfbench.learning.methods.regression_pd import START_PRESETS
-    from acopfbench.opf.lagrangian import VARIANTS as LAGRANGIAN_VARIANTS
-    assert set(PARAMS) == set(METHODS)
-    assert VARIANTS == tuple(LAGRANGIAN_VARIANTS) and REGRESSION_PD_PRESETS == tuple(START_PRESETS)
-    assert OUTPUT_MAPS == ("labels", "bounds")
+def test_method_settings_are_checked_by_the_methods_class():
+    """No list of each method's settings apart from the methods: the settings pass refuses a
+    parameter or a value through the class of the selected method (its ``param_defaults`` and
+    ``param_checks``; tests/test_method_registry.py), before any dataset is built."""
+    assert refusal("method=regression_pd", "method.start_options=fast").startswith(
+        "method.start_options='fast': expected one of tuned, warm, near, default")
+    assert refusal("method=iterative", "method.rtol=0").startswith("method.rtol=0: expected a finite number > 0")
+    assert refusal("method=baker2020", "+method.variant=box").startswith(
+        "method.variant='box': not a setting of method=baker2020 (its settings: output_map)")
+    from acopfbench.learning import method_params
+    assert not hasattr(method_params, "PARAMS")
+
+@pytest.mark.slow  # a 20-load 22-bus run: about 20 s
+def test_a_run_checks_its_settings_once(tmp_path, monkeypatch):
+    """The settings pass (check_run_settings, check_run_values) runs once per run: the entry point's
+    check (app.settings.check_run_config) and the run layer's (run_job, then dataset_spec, which
+    checks only the case's resolved size) make one pass over the composed config between them."""
+    import acopfbench.bench.settings as bs
+    from acopfbench.app.settings import check_run_config
+    from acopfbench.bench import experiment
+    calls = {"settings": 0, "values": 0}
+    real_s, real_v = bs.check_run_settings, bs.check_run_values
+
+    def counting_s(*a, **k):
+        calls["settings"] += 1
+        return real_s(*a, **k)
+
+    def counting_v(*a, **k):
+        calls["values"] += 1
+        return real_v(*a, **k)
+
+    monkeypatch.setattr(bs, "check_run_settings", counting_s)
+    monkeypatch.setattr(bs, "check_run_values", counting_v)
+    monkeypatch.setattr(bs, "_CHECKED", set())
+    cfg = compose_cfg("case=22", "method=flat", "data.n_samples=20", "data.certificate=false",
+                      "data.lagrangian_variants=[]", f"data.cache_dir={tmp_path / 'cache'}", "tracking.enabled=false",
+                      "solver.baselines=[]", "progress=false")
+    check_run_config(cfg)
+    experiment.run_job(cfg, tmp_path / "run")
+    assert calls == {"settings": 1, "values": 1}
+    cfg.data.test_frac = 0.2  # a changed config is checked again
+    check_run_config(cfg)
+    assert calls == {"settings": 2, "values": 2}

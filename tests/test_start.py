@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acopfbench.opf.acopf import ACOPF, START_KINDS, default_start, flat_start, make_start
+from acopfbench.opf.acopf import ACOPF
+from acopfbench.opf.start import START_KINDS, default_start, flat_start, make_start
 from acopfbench.grid.network import read_network
 
 from tests.test_solve import run_cli

@@ -18,6 +18,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
+from acopfbench.tracking import provenance
 from acopfbench.tracking import tracker as tracking
 from acopfbench.tracking.tracker import PARENT_FILE, Tracker
 
@@ -633,7 +634,7 @@ def test_sweep_runs_carry_mlflows_standard_tags_and_the_environment(four_job_swe
     client, runs = all_runs(uri)
     exp = client.get_experiment_by_name("acopfbench")
     assert exp.tags["mlflow.experimentKind"] == "custom_model_development"  # the classic training view
-    commit = tracking.git_commit()
+    commit = provenance.git_commit()
     for r in runs:
         t, p = r.data.tags, r.data.params
         assert t["mlflow.user"] and t["mlflow.source.name"] == "acopfbench" and t["mlflow.source.type"] == "LOCAL"

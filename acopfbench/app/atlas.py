@@ -11,6 +11,7 @@ import sys
 from acopfbench.app.cli import print_input_error, EXIT_INPUT_ERROR
 from acopfbench.app.schema import AtlasConfig
 from acopfbench.core.errors import ConfigError, InputError
+from acopfbench.core.threads import one_thread_per_process
 
 
 def parse_args(argv: list[str]) -> AtlasConfig:
@@ -31,6 +32,7 @@ def parse_args(argv: list[str]) -> AtlasConfig:
 
 
 def main(argv: list[str] | None = None) -> int:
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__.strip())

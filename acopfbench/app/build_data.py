@@ -16,12 +16,14 @@ from omegaconf import DictConfig  # noqa: E402
 
 from acopfbench.app.cli import CONFIG_PATH  # noqa: E402
 from acopfbench.app.schema import register  # noqa: E402
+from acopfbench.core.threads import one_thread_per_process
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def _main(cfg: DictConfig):
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (also in a launcher's worker)
     import sys
 
     from acopfbench.app.cli import EXIT_INPUT_ERROR, job_started, print_input_error, with_case
@@ -40,6 +42,7 @@ def _main(cfg: DictConfig):
 
 def main() -> None:
     """The ``acopfbench-build-data`` console script (Hydra's refusal of an override: one line, exit 2)."""
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     from acopfbench.app.cli import run_entry
     from acopfbench.app.schema import RunConfig
     run_entry(_main, "acopfbench-build-data", RunConfig)

@@ -15,9 +15,8 @@ import logging
 import os
 import sys
 
+from acopfbench.core.confpath import config_path
 from acopfbench.core.errors import InputError
-
-from acopfbench.core.confpath import config_path  # noqa: E402  (re-exported)
 
 CONFIG_PATH = config_path()
 
@@ -83,8 +82,8 @@ def _is_override_error(exc: BaseException) -> bool:
 
 def override_error_line(exc: BaseException, schema=None) -> str:
     """Hydra's refusal of an override as one line; for a key the config does not have, the nearest
-    known key of ``schema`` and where free-form values go (never Hydra's ``+key`` suggestion, which
-    would add the typo)."""
+    known key of ``schema`` (for a ``method.*`` key, the parameters the built-in methods declare)
+    and where free-form values go (never Hydra's ``+key`` suggestion, which would add the typo)."""
     import re
 
     from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
@@ -95,11 +94,17 @@ def override_error_line(exc: BaseException, schema=None) -> str:
         from acopfbench.app.settings import renamed_line
         if renamed_line(key.lstrip("+~")):
             return renamed_line(key.lstrip("+~"))
+        if method_key_line(key.lstrip("+~")):
+            return method_key_line(key.lstrip("+~"))
         near = ""
         if schema is not None:
             from acopfbench.app.settings import schema_keys
             from acopfbench.core.checks import nearest
-            hit = nearest(key, schema_keys(schema))
+            known = list(schema_keys(schema))
+            if key.startswith("method."):
+                from acopfbench.learning.methods.registry import builtin_parameters
+                known += [f"method.{p}" for p in builtin_parameters()]
+            hit = nearest(key, known)
             near = f"; did you mean {hit}?" if hit else ""
         return (f"{key}: no such setting{near} (a free-form value goes under extra: "
                 f"++extra.{key.rsplit('.', 1)[-1]}=...)")
@@ -107,6 +112,20 @@ def override_error_line(exc: BaseException, schema=None) -> str:
     skip = ("full_key:", "object_type=", "reference_type=", "To append")
     return " ".join(line.strip() for p in parts for line in p.splitlines() if line.strip()
                     and not line.strip().startswith(skip))
+
+
+def method_key_line(key: str) -> str | None:
+    """The one-line refusal of ``method.<p>`` where ``p`` is a parameter of other built-in methods
+    than the selected one (their classes declare it), naming them; else None."""
+    if not key.startswith("method.") or key.count(".") != 1:
+        return None
+    from acopfbench.learning.methods.registry import METHODS
+    p = key.split(".", 1)[1]
+    owners = sorted(n for n in METHODS if p in (METHODS[n].param_defaults or {}))
+    if not owners:
+        return None
+    return (f"{key}: not a setting of the selected method ({p} is a setting of "
+            f"{', '.join(f'method={n}' for n in owners)})")
 
 
 def one_line(exc: BaseException) -> str:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 
 from acopfbench.app.cli import OneLineParser, non_negative_int
+from acopfbench.core.threads import one_thread_per_process
 from acopfbench.discovery.settings import DiscoverySettings
 
 #: The escalation threshold of the command and of a dataset's discovery (``data.discovery``): one default.
@@ -25,6 +26,7 @@ ESCALATE_BELOW = DiscoverySettings().escalate_below
 
 
 def main(argv: list[str] | None = None) -> int:
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     from acopfbench.app.schema import DiscoveryConfig
     d = DiscoveryConfig()  # the same defaults as the runs' data.discovery
     ap = OneLineParser(prog="acopfbench-discover", description=__doc__.splitlines()[0])

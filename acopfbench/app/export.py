@@ -21,12 +21,14 @@ from omegaconf import DictConfig
 
 from acopfbench.app.cli import CONFIG_PATH
 from acopfbench.app.schema import register
+from acopfbench.core.threads import one_thread_per_process
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     import sys
 
     from acopfbench.app.cli import with_case
@@ -65,6 +67,8 @@ def _export(cfg, net) -> int:
                               val_frac=float(cfg.model.val_frac), license=str(cfg.export.license),
                               version=str(cfg.export.version), rows_per_file=int(cfg.export.rows_per_file))
     check_export_dir(Path(str(cfg.export.dir)))  # refused before a dataset is built for it
+    from acopfbench.bench.settings import check_run_settings
+    check_run_settings(cfg)  # the data settings (no method runs, so its values are not checked)
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     t0 = time.perf_counter()
     info = export_dataset(ds, net, cfg.export.dir, settings, exporting_software())

@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 from acopfbench.app.cli import CONFIG_PATH, EXIT_INPUT_ERROR, job_started, one_line, run_entry
 from acopfbench.app.schema import RunConfig, register
 from acopfbench.core.errors import InputError
+from acopfbench.core.threads import one_thread_per_process
 
 register()
 
@@ -61,6 +62,7 @@ def _first_point(cfg) -> list[str]:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig):
     """Compose (Hydra), run (:func:`acopfbench.bench.experiment.run_job`), track (:func:`acopfbench.bench.tracked_job.tracked_run`)."""
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (also in a launcher's worker)
     import sys
     from pathlib import Path
 
@@ -106,6 +108,7 @@ def cli() -> None:
     or from an installed plugin) ends it with status 2 and the list of known methods, before Hydra
     composes anything; a multirun with a job that did not finish exits with status 1 after its
     summary (:data:`EXIT_SWEEP_FAILED`)."""
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     import sys
 
     from acopfbench.app.method_check import check_method_overrides

@@ -13,13 +13,17 @@ import sys
 import time
 from pathlib import Path
 
-from acopfbench.core.threads import one_thread_env
+from acopfbench.core.threads import one_thread_env, one_thread_per_process
 
 SWEEP = ["method=lagrangian,baker2020", "case=22", "local_frac=0.0,0.5,1.0", "data.n_samples=400"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip() + "\n\nusage: python -m acopfbench.main_job [key=value ...]: more sweep overrides")
+        return 0
     env = one_thread_env()
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     sweep_dir = Path("runs") / "main_job" / stamp

@@ -35,11 +35,11 @@ def method_names(argv: list[str]) -> list[str]:
 
 def check_method_overrides(argv: list[str]) -> None:
     """Raise :class:`ConfigError` for the first ``method=`` value in ``argv`` that names no known
-    method (:func:`acopfbench.learning.method_params.known_methods`, which imports no method)."""
+    method (:func:`acopfbench.learning.methods.registry.known_methods`, which imports no method)."""
     names = method_names(argv)
     if not names:
         return
-    from acopfbench.learning.method_params import known_methods, unknown_method_message
+    from acopfbench.learning.methods.registry import known_methods, unknown_method_message
     known = known_methods()
     for n in names:
         if n not in known:

@@ -10,12 +10,13 @@ from __future__ import annotations
 import shlex
 import sys
 
-from acopfbench.reporting.paper_report import generate, generate_leaderboard
+from acopfbench.core.threads import one_thread_per_process
 
 KINDS = ("all", "paper", "leaderboard")
 
 
 def _paper(cfg) -> None:
+    from acopfbench.reporting.paper_report import generate
     r = cfg.report
     res = generate(cfg.tracking.uri, r.experiment, r.out_dir, r.sweep, n_boot=int(r.n_boot),
                    level=float(r.level), boot_seed=int(r.boot_seed))
@@ -25,6 +26,7 @@ def _paper(cfg) -> None:
 
 
 def _leaderboard(cfg, overrides: list[str]) -> None:
+    from acopfbench.reporting.paper_report import generate_leaderboard
     r = cfg.report
     if not any(o.startswith("report.kind=") for o in overrides):
         overrides = [*overrides, "report.kind=leaderboard"]
@@ -36,6 +38,7 @@ def _leaderboard(cfg, overrides: list[str]) -> None:
 
 
 def main() -> None:
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     import hydra
     from omegaconf import DictConfig
 

@@ -11,6 +11,7 @@ integer override of a group) works; it names a bundled network or a path to a MA
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -23,28 +24,24 @@ from acopfbench.learning.train_config import TrainConfig
 
 @dataclass
 class MethodConfig:
+    """The keys every ``method`` group has.  The rest of a group are the method's own parameters,
+    with their defaults, as ``conf/method/<name>.yaml`` lists them: no schema here knows them, the
+    method's class declares and checks them (``param_defaults``, ``param_checks``:
+    :meth:`acopfbench.learning.methods.base.Method.check_params`, before any work), so the
+    ``method`` node of :class:`RunConfig` is an open mapping that starts from these keys."""
+
     name: str = "lagrangian"
-    variant: Optional[str] = None  # Lagrangian variant (lagrangian, lagrangian_relabel, iterative)
-    dual: Optional[bool] = None  # lagrangian_relabel / oracle: pass multipliers too
-    start_options: Optional[str] = None  # lagrangian_relabel: near | warm | default
-    max_rounds: Optional[int] = None  # iterative
-    rtol: Optional[float] = None  # iterative
-    output_map: Optional[str] = None  # baker2020: labels (default) | bounds (the paper's)
-    regressor: Optional[str] = None  # regression_pd: ridge (PCA + ridge, default) | mlp
-    alpha: Optional[float] = None  # regression_pd: ridge penalty (None: chosen on a validation split)
-    n_components: Optional[int] = None  # regression_pd: principal components of the loads kept (None: all)
-    loss: Optional[str] = None  # label_free: primal_dual | penalty
-    rounds: Optional[int] = None  # label_free: outer rounds
-    rho: Optional[float] = None  # label_free: initial penalty weight
-    rho_growth: Optional[float] = None  # label_free: penalty growth after a round without progress
-    epochs: Optional[int] = None  # label_free: training epochs over all rounds (None: model.max_epochs)
-    batch_size: Optional[int] = None  # label_free: mini-batch (None: model.batch_size)
     # any method: the most seconds its fit and predict may take together (None: no limit); past it
     # the run fails (acopfbench/bench/contract.py, TimeLimit)
     timeout_s: Optional[float] = None
     # a plugin's own parameters (docs/METHOD_CONTRACT.md): its config's ``params:`` mapping,
     # checked against the class's ``param_defaults`` where it declares them
     params: dict[str, Any] = field(default_factory=dict)
+
+
+def method_group() -> dict[str, Any]:
+    """The ``method`` node's start (:class:`MethodConfig`'s keys), before its group's file is merged."""
+    return dataclasses.asdict(MethodConfig())
 
 
 #: The ``model`` group's schema is the training configuration itself.
@@ -68,7 +65,7 @@ class DataConfig:
     local_choice: str = "worst"
     # too few training samples with a local solution for local_frac: shrink (the share exact on a
     # smaller training set) | keep (every one labelled local, the achieved share logged); None:
-    # shrink for uniform_per_bus, keep for the wide samplers (acopfbench.data.trainset.LOCAL_SHORTFALL)
+    # shrink for uniform_per_bus, keep for the wide samplers (acopfbench.data.checks.LOCAL_SHORTFALL)
     local_shortfall: Optional[str] = None
     keep_infeasible: bool = False  # hand the infeasible / failed samples to the method apart (never evaluated)
     lagrangian_variants: list[str] = field(default_factory=lambda: ["faithful"])
@@ -133,7 +130,8 @@ class RunConfig:
     modify: list[Any] = field(default_factory=list)
     local_frac: float = 0.0
     seed: int = 0
-    method: MethodConfig = field(default_factory=MethodConfig)
+    # the method's name, timeout_s, params and its own parameters (an open mapping: MethodConfig)
+    method: dict[str, Any] = field(default_factory=method_group)
     model: ModelConfig = field(default_factory=ModelConfig)
     data: DataConfig = field(default_factory=DataConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)

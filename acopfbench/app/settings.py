@@ -7,8 +7,10 @@ Hydra refuses an unknown key given as ``key=value``, but a key added with ``+key
 is refused here, with the nearest known key named.  Free-form values a user wants kept with a run
 (a note, a tag) go under ``extra`` (``++extra.note=baseline``): recorded in the run's config and
 its MLflow params, never read by the code.  The other mappings whose keys are free by design:
-``solver.ipopt`` (IPOPT's options, checked against IPOPT itself), ``case_defaults`` (network
-names) and ``grid`` (an experiment's jobs).
+``solver.ipopt`` (IPOPT's options, checked against IPOPT itself), ``method`` (the method's
+parameters, checked by its class: :func:`acopfbench.learning.method_params.check_method`),
+``data.sampler`` (checked by the sampler's class), ``case_defaults`` (network names) and ``grid``
+(an experiment's jobs).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from acopfbench.core.checks import nearest
 from acopfbench.core.errors import ConfigError
 
 #: Config paths whose keys no schema fixes (see the module docstring).
-FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra", "data.sampler")
+FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra", "data.sampler", "method")
 
 #: Settings that moved: the old key -> the new one (an old key is refused naming the new).
 RENAMED = {"data.variation": "data.sampler.variation"}
@@ -97,7 +99,6 @@ def check_known_keys(cfg, schema) -> None:
 def check_run_config(cfg) -> None:
     """The whole settings pass of a run's composed config (see the module docstring)."""
     from acopfbench.app.schema import RunConfig
-    from acopfbench.bench.settings import check_run_settings, check_run_values
+    from acopfbench.bench.settings import check_run
     check_known_keys(cfg, RunConfig)
-    check_run_settings(cfg)
-    check_run_values(cfg)
+    check_run(cfg)

@@ -14,9 +14,11 @@ where the returned point holds NaN or inf).
 from __future__ import annotations
 
 from acopfbench.app.cli import OneLineParser, non_negative_int
+from acopfbench.core.threads import one_thread_per_process
 
 
 def main(argv: list[str] | None = None) -> int:
+    one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     ap = OneLineParser(prog="acopfbench-solve", description=__doc__.splitlines()[0])
     ap.add_argument("case", help="bundled name (22, 39, 118, ...) or path to a MATPOWER .m file")
     ap.add_argument("--start", choices=["flat", "default", "random", "case"], default="flat",

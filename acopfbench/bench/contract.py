@@ -19,8 +19,8 @@ method and what it keeps from it.
   (:func:`check_prediction`): one start per test load, each ``None`` (no start: solved from flat,
   counted as a fallback) or a :class:`~acopfbench.opf.start.Start` of the problem's dimensions
   without NaN or inf; anything else is a :class:`~acopfbench.core.errors.MethodContractError`;
-* a plugin's own parameters (``method.params``) are checked against its ``param_defaults`` where it
-  declares them (:func:`method_params`).
+* a method's parameters are checked against its class's ``param_defaults`` and ``param_checks``
+  where it declares them (:func:`method_params`; a built-in's again, the settings pass checked them).
 """
 
 from __future__ import annotations
@@ -224,14 +224,12 @@ def check_prediction(name: str, pred, n_test: int, nlp) -> None:
 
 
 def method_params(cls, name: str, method_cfg: dict) -> dict:
-    """The parameters a method is built with: the set fields of its ``method`` config (``name``,
-    ``timeout_s`` and ``params`` aside) and the ``params`` mapping; where the class declares
-    ``param_defaults``, those fill what is not given and any other key of ``params`` is refused."""
-    cfg = dict(method_cfg)
-    own = dict(cfg.pop("params", None) or {})
-    cfg.pop("name", None)
-    cfg.pop("timeout_s", None)  # the harness's limit on the method (fit_predict), not a parameter of it
-    params = {k: v for k, v in cfg.items() if v is not None}
+    """The parameters a method is built with (:meth:`~acopfbench.learning.methods.base.Method.resolve_params`):
+    its ``param_defaults`` where declared, then the keys of its ``method`` config (``name``,
+    ``timeout_s`` and ``params`` aside) and the ``params`` mapping.  Where the class declares
+    ``param_defaults``, a key of ``params`` it does not declare is refused, and so is any other
+    parameter or value its :meth:`~acopfbench.learning.methods.base.Method.check_params` refuses."""
+    own = dict(method_cfg.get("params") or {})
     defaults = getattr(cls, "param_defaults", None)
     if defaults is not None:
         bad = sorted(set(own) - set(defaults))
@@ -239,5 +237,5 @@ def method_params(cls, name: str, method_cfg: dict) -> dict:
             valid = ", ".join(sorted(defaults)) or "none"
             raise ConfigError(f"method.params.{bad[0]}: method {describe(name)} has no parameter "
                               f"{bad[0]!r}; its parameters: {valid}")
-        own = {**defaults, **own}
-    return {**params, **own}
+    cls.check_params(method_cfg)
+    return cls.resolve_params(method_cfg)

@@ -19,11 +19,11 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from acopfbench import __version__
+from acopfbench.core.versions import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
-from acopfbench.bench.settings import check_run_settings, check_run_values
+from acopfbench.bench.settings import check_run
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.bench.run_data import case_settings, dataset_spec, get_dataset, local_shortfall, run_network  # noqa: F401  (re-exported)
+from acopfbench.bench.run_data import get_dataset, local_shortfall, run_network
 from acopfbench.data.trainset import training_set
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, get_method
@@ -66,8 +66,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    check_run_settings(cfg)  # every value, before the case is read or any dataset is built
-    check_run_values(cfg)
+    check_run(cfg)  # every value, before the case is read (at once where the entry point checked it)
     name = str(cfg.method.name)
     cls = get_method(name)  # an unknown method or a broken plugin fails before any dataset is built
     params = method_params(cls, name, OmegaConf.to_container(cfg.method, resolve=True))

@@ -41,7 +41,7 @@ def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
     log.info("evaluate %s on %d test loads (final solve + paired baselines %s)", method.name, n,
              ", ".join(baselines) or "none")
     bar = Progress(n, desc=f"solve {method.name}", unit="load", logger=log, bar=progress)
-    seen = test if getattr(method, "oracle", False) else inputs_only(test)  # what the method's step sees
+    seen = test if method.oracle else inputs_only(test)  # what the method's step sees
     for i, (r, mr) in enumerate(bar.iterate(zip(test.itertuples(), seen.itertuples()))):
         base_starts = {b: baseline_start(nlp, b, ctx.seed, r.sample) for b in baselines}
         out = calling(method.name, f"solve_instance (test load {i})", method.solve_instance, i, mr, pred)

@@ -16,9 +16,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from acopfbench.core.tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL  # noqa: F401  (GLOBAL_RTOL re-exported)
+from acopfbench.core.tolerances import GLOBAL_RTOL, PF_FEASIBILITY_TOL
+from acopfbench.opf.start import BASELINE_KINDS
 
-BASELINES = ("flat", "default", "random")
+#: The paired baselines a run may have (``solver.baselines``): the baseline starts themselves.
+BASELINES = BASELINE_KINDS
 
 #: The baselines the better of which ``speedup_vs_best_*`` is quoted against.
 BEST_OF = ("flat", "default")

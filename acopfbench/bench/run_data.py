@@ -18,13 +18,14 @@ import logging
 import re
 from pathlib import Path
 
-from acopfbench.bench.settings import check_run_settings, data_sampler
+from acopfbench.bench.settings import check_size, data_sampler
 from acopfbench.data.loadability import resolve
 from acopfbench.data.samplers import UniformPerBus
 from acopfbench.core.errors import ConfigError, DatasetError, InputError
 from acopfbench.data.checks import certificate_choice
-from acopfbench.data.dataset import DatasetSpec, build_dataset
-from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.data.dataset import build_dataset
+from acopfbench.data.spec import DatasetSpec
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.grid.cases import load_case
 from acopfbench.grid.modify import apply_modifications, normalise
 
@@ -71,14 +72,27 @@ def local_shortfall(cfg, ds) -> str:
     return "shrink" if name == "uniform_per_bus" else "keep"
 
 
+def method_needs(cfg) -> dict:
+    """What the run's method needs of the dataset beyond the labels, as its class says
+    (:meth:`acopfbench.learning.methods.base.Method.dataset_needs`, given the parameters it is built
+    with): ``{"lagrangian_variants": [...]}`` or nothing.  The class is imported (a built-in's
+    module imports no torch)."""
+    from omegaconf import OmegaConf
+
+    from acopfbench.learning.methods.registry import get_method
+    group = OmegaConf.to_container(cfg.method, resolve=True) if OmegaConf.is_config(cfg.method) else dict(cfg.method)
+    cls = get_method(str(group.get("name")))
+    return dict(cls.dataset_needs(cls.resolve_params(group)) or {})
+
+
 def dataset_spec(cfg, net) -> DatasetSpec:
     s = case_settings(cfg, net)
-    check_run_settings(cfg, s["n_samples"])
+    check_size(s["n_samples"], float(cfg.data.test_frac))  # the case's resolved size (the rest: check_run)
     disc = DiscoverySettings.from_dict(dict(cfg.data.discovery)).as_dict()  # escalation keys only where not default
     variants = list(cfg.data.lagrangian_variants)
-    mv = cfg.method.get("variant")
-    if mv and cfg.method.name in ("lagrangian", "lagrangian_relabel") and mv not in variants:
-        variants.append(mv)  # the targets this method trains on (cached per variant, computed on demand)
+    for v in method_needs(cfg).get("lagrangian_variants", ()):
+        if v not in variants:
+            variants.append(v)  # the targets this method trains on (cached per variant, computed on demand)
     from acopfbench.data.dataset import default_cache_dir
     sampler, solved = resolve(s["sampler"], net, cache_dir=cfg.data.cache_dir or default_cache_dir())
     if solved:

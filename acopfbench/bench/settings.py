@@ -35,14 +35,41 @@ def check_run_settings(cfg, n_samples: int | None = None) -> None:
     if not isinstance(cfg.parallel.n_jobs, int) or isinstance(cfg.parallel.n_jobs, bool) or cfg.parallel.n_jobs == 0:
         raise ConfigError(f"parallel.n_jobs={cfg.parallel.n_jobs!r}: expected an integer other than 0 "
                           f"(the number of processes; -1: one per core)")
-    n_samples = cfg.data.n_samples if n_samples is None else n_samples
+    check_size(cfg.data.n_samples if n_samples is None else n_samples, tf)
+
+
+def check_size(n_samples, test_frac: float) -> None:
+    """``data.n_samples`` (or the case's resolved size) large enough for a training and a test split."""
     if n_samples is not None:
-        need = min_samples(tf)
+        need = min_samples(test_frac)
         if int(n_samples) < need:
             raise ConfigError(
                 f"data.n_samples={n_samples}: too few loads for a training and a test split with "
-                f"data.test_frac={tf} (round({tf} * n) test loads, the rest training); expected "
+                f"data.test_frac={test_frac} (round({test_frac} * n) test loads, the rest training); expected "
                 f"data.n_samples >= {need}")
+
+
+#: Digests of the composed configs whose settings pass (:func:`check_run`) has run in this process.
+_CHECKED: set[str] = set()
+
+
+def check_run(cfg) -> None:
+    """A run's settings pass, :func:`check_run_settings` then :func:`check_run_values`, once per
+    composed config: the entry point runs it before anything is loaded, and the run layer's later
+    call on the same (unchanged) config returns at once.  The checks are functions of the config's
+    content, so its digest is the memo's key; a config changed since (``data.source`` adopting the
+    folder's settings) is checked again."""
+    import hashlib
+    import json
+
+    from omegaconf import OmegaConf
+    c = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
+    digest = hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()
+    if digest in _CHECKED:
+        return
+    check_run_settings(cfg)
+    check_run_values(cfg)
+    _CHECKED.add(digest)
 
 
 def data_sampler(data, variation: float | None = None):
@@ -84,7 +111,7 @@ def check_data_settings(data) -> float:
 def check_run_values(cfg) -> None:
     """The ``model`` group (:func:`acopfbench.learning.train_config.check_train_config`;
     ``model.seed`` is the run's ``seed``), the ``method`` group (its name, the settings it reads and
-    their values: :func:`acopfbench.learning.methods.check_method`), the IPOPT options
+    their values, as its class declares them: :func:`acopfbench.learning.method_params.check_method`), the IPOPT options
     ``solver.ipopt`` (set on IPOPT itself: :func:`acopfbench.opf.ipopt_options.check_ipopt_options`)
     and the keys of ``modify`` (:func:`acopfbench.grid.modify.normalise`)."""
     from acopfbench.learning.method_params import check_method

@@ -91,22 +91,18 @@ Use (built once per network, solved per load)::
 
 **Layout.**  The programs are built in :mod:`acopfbench.certify.conic` (:class:`ConicRelaxation`) from the
 blocks of :mod:`acopfbench.certify.cones`; the exact proof is :mod:`acopfbench.certify.proof`; this module holds
-the verdicts (:func:`certify`, :func:`suboptimality`, :class:`Certifier`) and re-exports the rest.
+the verdicts (:func:`certify`, :func:`suboptimality`, :class:`Certifier`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from acopfbench.certify.conic import (CERTIFICATE_VERSION, DEFAULT_CLARABEL_SETTINGS, KINDS, CertificateResult,  # noqa: F401
-                    ConicRelaxation, relaxation_settings)
-from acopfbench.certify.cones import chordal_cliques  # noqa: F401  (re-exported)
+from acopfbench.certify.conic import CertificateResult, ConicRelaxation, relaxation_settings
 from acopfbench.core.errors import CertificateError
 from acopfbench.grid.network import Network
-from acopfbench.certify.proof import _into_soc, _psd_factor  # noqa: F401  (re-exported)
-
-#: ``gap <= CERTIFIED_GAP`` certifies a label as globally optimal (the dataset's threshold).
-from acopfbench.core.tolerances import CERTIFIED_GAP  # noqa: E402,F401  (re-exported)
+# ``gap <= CERTIFIED_GAP`` certifies a label as globally optimal (the dataset's threshold)
+from acopfbench.core.tolerances import CERTIFIED_GAP
 
 
 def certify(f_global: float, lower_bound: float, tol: float = CERTIFIED_GAP) -> bool:

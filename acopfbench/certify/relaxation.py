@@ -75,8 +75,8 @@ from acopfbench.grid.network import Network
 from acopfbench.opf.nlp import NLPBase
 from acopfbench.opf.start import mid_range
 from acopfbench.core.tolerances import FEASIBILITY_TOL
-from acopfbench.certify.wspace import (RelaxationError, bus_pairs, check_convex_cost, half_plane_pairs, lift,  # noqa: F401
-                     lnc_pairs, pair_angle_limits, voltage_product_bounds, w_slices)
+from acopfbench.certify.wspace import (bus_pairs, check_convex_cost, half_plane_pairs, lift, lnc_pairs,
+                                       pair_angle_limits, voltage_product_bounds, w_slices)
 
 #: IPOPT options for every relaxation solve unless overridden (logged with every result).  The
 #: adaptive barrier update with the objective scaled down by 100 (costs are 1e3..1e5 $/h) takes the

@@ -2,10 +2,28 @@
 suite runs one IPOPT per process (parallel work is processes, never threads).
 
 :data:`THREAD_VARS` names the variables that set a process's BLAS/OpenMP threads; the first of
-them is set here, once, for the whole package (``acopfbench/__init__.py`` calls
-:func:`one_thread_per_process` at import, before casadi or numpy start a thread pool), and for
-child processes by :func:`one_thread_env`.  Worker processes of a pool also keep their cached
-models (:func:`keep_worker_models`).
+them, ``OMP_NUM_THREADS``, is set to 1 (unless the user set it) by :func:`one_thread_per_process`.
+Importing acopfbench sets nothing: the settings are made where a process starts its work.
+
+* **Entry points** call it first thing: the console scripts and ``python -m`` mains of
+  :mod:`acopfbench.app` (``acopfbench.app.main.cli`` and the Hydra task function ``main``, which
+  a launcher's worker process runs; ``solve``, ``discover``, ``build_data``, ``export``,
+  ``report``, ``atlas``, ``main_job``) and so ``python -m acopfbench`` and the short
+  ``python -m acopfbench.<command>`` modules.  It must come *before* the libraries that read the
+  variable are loaded, since each reads it once, when it is loaded: CasADi's IPOPT plugin with
+  MUMPS and its OpenBLAS (loaded at the first ``nlpsol``; set it before ``import casadi`` to be
+  safe), numpy's BLAS (at ``import numpy``) and torch's intra-op thread pool (its default thread
+  count, at ``import torch``).  The app modules import none of them at module level, so the call
+  at the top of ``main`` is in time; a script of one's own sets ``OMP_NUM_THREADS=1`` in its
+  environment or before its first import (as ``benchmarks/*.py`` do).
+* **Child processes** get :func:`one_thread_env` (``main_job``'s sweep, IPOPT's banner).
+* **Worker processes**: the dataset build's loky pool inherits it from its parent, which forces
+  it there (``one_thread_per_process(force=True)`` in :func:`acopfbench.data.sharding.label_shards`;
+  joblib hands the parent's ``OMP_NUM_THREADS`` to each worker); the discovery's pool
+  (:mod:`acopfbench.discovery.runner`) inherits the entry point's; a Dask worker runs
+  :class:`acopfbench.data.dask_plugin.OneThreadPerWorker` when the build's client registers it,
+  before its first task imports casadi.  Worker processes also keep their cached models
+  (:func:`keep_worker_models`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
-"""The software a result was computed with: package versions (from their installed metadata) and
-IPOPT's own version with its linear solver (from IPOPT's banner, in a subprocess), recorded with a
-dataset when it is built (``meta.json``) and with every tracked run (``env.*`` params)."""
+"""The software a result was computed with: acopfbench's own version (:data:`__version__`, the
+one place it is written; ``acopfbench.__version__`` is this), package versions (from their
+installed metadata) and IPOPT's own version with its linear solver (from IPOPT's banner, in a
+subprocess), recorded with a dataset when it is built (``meta.json``) and with every tracked run
+(``env.*`` params)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,10 @@ import subprocess
 import sys
 
 from acopfbench.core.threads import one_thread_env
+
+#: acopfbench's version as the running code states it (pyproject.toml's ``version``; kept in step by
+#: ``tests/test_package.py``), whatever install's metadata is found.
+__version__ = "0.1.0"
 
 #: The packages whose versions a dataset records (the labels' solver stack and its file format).
 DATASET_PACKAGES = ("acopfbench", "casadi", "clarabel", "numpy", "scipy", "pandas", "pyarrow")
@@ -55,5 +61,4 @@ def dataset_software() -> dict:
     """What a dataset records of the software that labels it: Python, :data:`DATASET_PACKAGES`
     (acopfbench's own version as the running code states it, whatever install's metadata is
     found), IPOPT and its linear solver."""
-    from acopfbench import __version__
     return {"python": platform.python_version(), **package_versions(), "acopfbench": __version__, **ipopt_version()}

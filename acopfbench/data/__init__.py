@@ -10,7 +10,8 @@ from acopfbench.core.lazy import exports
 __all__, __getattr__, __dir__ = exports(__name__, {
     'spec': ['DatasetSpec'],
     'dataset': ['LabelledDataset', 'build_dataset'],
-    'labelling': ['Branch', 'sample_loads', 'label_samples', 'lagrangian_targets'],
+    'labelling': ['Branch', 'sample_loads', 'label_samples'],
+    'targets': ['lagrangian_targets'],
     'store': ['DatasetStore'],
     'trainset': ['TrainingSet', 'training_set', 'check_split'],
     'state': ['dual_columns', 'stack_state'],

@@ -50,8 +50,7 @@ REQUIRED = {"samples": ("sample", "split", "global_branch", "f_global"),
             "solutions": ("sample", "branch", "split", "label", "objective", "status"),
             "branches": ("branch", "objective")}
 
-#: The Parquet tables of an export.
-TABLES = tuple(REQUIRED)
+TABLES = tuple(REQUIRED)  # the Parquet tables of an export
 
 
 class CheckStop(Exception):

@@ -1,10 +1,10 @@
 """Labelled multi-solution datasets: every local optimum per sampled load, certified global labels.
 
 This module is the build driver (:func:`build_dataset`) and the dataset it returns
-(:class:`LabelledDataset`); the other concepts have modules of their own, whose public names are
-re-exported here: what defines a dataset and its cache key (:mod:`acopfbench.data.spec`), the
-labelling (:mod:`acopfbench.data.labelling`), the storage (:mod:`acopfbench.data.store`) and the training
-sets (:mod:`acopfbench.data.trainset`).
+(:class:`LabelledDataset`); the other concepts have modules of their own, imported from there:
+what defines a dataset and its cache key (:mod:`acopfbench.data.spec`), the labelling
+(:mod:`acopfbench.data.labelling`), the storage (:mod:`acopfbench.data.store`) and the training
+sets (:mod:`acopfbench.data.trainset`); ``acopfbench.data`` names the main ones of each.
 
 Pipeline for one network:
 
@@ -65,16 +65,14 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.data.spec import DatasetSpec
-from acopfbench.discovery.search import DiscoverySettings, discover
+from acopfbench.discovery.search import discover
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.core.errors import CacheIntegrityError, DatasetError
-from acopfbench.data.labelling import Branch, label_samples, lagrangian_targets, landed_on, sample_loads, spec_acopf
+from acopfbench.data.labelling import Branch, spec_acopf
 from acopfbench.data.sharding import label_shards
 from acopfbench.data.store import DatasetStore
-from acopfbench.core.tolerances import CERTIFIED_GAP
 
-__all__ = ["Branch", "CERTIFIED_GAP", "DatasetSpec", "DatasetStore", "LabelledDataset",
-           "build_dataset", "label_samples", "lagrangian_targets", "landed_on",
-           "nominal_branches", "repair_command", "sample_loads"]
+__all__ = ["LabelledDataset", "build_dataset", "nominal_branches", "repair_command"]
 
 log = logging.getLogger(__name__)
 

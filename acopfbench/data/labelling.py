@@ -1,10 +1,10 @@
-"""Labelling load samples: every solution branch continued to each load, the label guard, the
-certificate, and the partial-Lagrangian targets (run in the worker processes of a build).
+"""Labelling load samples: every solution branch continued to each load, the label guard and the
+certificate (run in the worker processes of a build).
 
-See :mod:`acopfbench.data.dataset` for the pipeline; this module holds steps 2 to 4:
-:func:`sample_loads` (the load sampler), :func:`label_samples` (the branches tracked by
-continuation, their statuses, the global label, the SOC certificate) and
-:func:`lagrangian_targets` (the second network's targets).
+See :mod:`acopfbench.data.dataset` for the pipeline; this module holds steps 2 and 3:
+:func:`sample_loads` (the load sampler) and :func:`label_samples` (the branches tracked by
+continuation, their statuses, the global label, the SOC certificate); the second network's
+targets are :mod:`acopfbench.data.targets`'s.
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from acopfbench.opf.acopf import ACOPF, SolveResult, primal_start, warm_start
-from acopfbench.discovery.search import OBJ_RTOL, same_point
+from acopfbench.opf.acopf import ACOPF, SolveResult
+from acopfbench.opf.start import primal_start, warm_start
+from acopfbench.discovery.search import same_point
 from acopfbench.data.state import dual_columns
 from acopfbench.grid.network import Network
-from acopfbench.core.tolerances import CERTIFIED_GAP
-from acopfbench.data.spec import (ANCHOR_RTOL, ANCHOR_SAMPLES, LAGRANGIAN_SOLVES,  # noqa: F401  (re-exported)
-                                  LEGACY_CERTIFICATE, DatasetSpec)
+from acopfbench.core.tolerances import CERTIFIED_GAP, SAME_POINT_OBJ_RTOL
+from acopfbench.data.spec import LEGACY_CERTIFICATE, DatasetSpec
 
 
 
@@ -101,7 +101,7 @@ def _nearest_nominal(objective: float, branches: list[Branch]) -> set[int]:
     """Positions of the nominal branches whose objective is nearest to ``objective`` (ties within
     the discovery's tolerance all count)."""
     d = np.array([abs(objective - br.objective) for br in branches])
-    return {j for j in range(len(branches)) if d[j] <= d.min() + OBJ_RTOL * max(1.0, abs(objective))}
+    return {j for j in range(len(branches)) if d[j] <= d.min() + SAME_POINT_OBJ_RTOL * max(1.0, abs(objective))}
 
 
 def landed_on(b: int, tries: list[tuple[SolveResult, str]], branches: list[Branch]) -> int | None:
@@ -296,113 +296,6 @@ def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[p
         for b, (res, attempt, status) in enumerate(results):
             sol_rows.append(_solution_row(k, b, res, attempt, status, have_global, g_branch, srow))
     return frame(sample_rows), frame(sol_rows)
-
-
-# ------------------------------------------------------------------------------------------------
-# Lagrangian targets
-# ------------------------------------------------------------------------------------------------
-
-
-
-def lagrangian_anchors(spec: DatasetSpec, branches: list[Branch], lag) -> dict[int, list]:
-    """The anchors of the continuation solve, per branch position: the flat-start minimisers of
-    L_mu at the branch's nominal multipliers and at its multipliers of the first
-    :data:`ANCHOR_SAMPLES` samples (where the branch is ``ok``), keeping a candidate only when
-    continuation from the anchors already kept does not reach its L_mu (within
-    :data:`ANCHOR_RTOL`): one anchor per basin that the flat start finds nearby."""
-    ctx = _context(spec)
-    nlp: ACOPF = ctx["acopf"]
-    net = spec.net
-    cands: dict[int, list] = {b: [] for b in range(len(branches))}
-    for b, br in enumerate(branches):
-        r = nlp.solve(net.pd, net.qd, start=warm_start(None, spec.warm_options, kind="continuation",
-                                                        x=br.x, lam_x=br.lam_x, lam_g=br.lam_g))
-        if r.success:
-            cands[b].append((r.lam_p, r.lam_q, net.pd, net.qd))
-    idx = np.arange(ANCHOR_SAMPLES)
-    pds, qds = spec.loads(idx)
-    for pd_, qd_ in zip(pds, qds):
-        for b, (res, _, status) in enumerate(_branch_statuses(_solve_branches(nlp, branches, pd_, qd_, spec), branches)):
-            if status == "ok":
-                cands[b].append((res.lam_p, res.lam_q, pd_, qd_))
-    anchors: dict[int, list] = {}
-    for b, cs in cands.items():
-        kept = []
-        for mu_p, mu_q, pd_, qd_ in cs:
-            c = lag.solve(mu_p, mu_q, pd_, qd_)
-            if not c.success:
-                continue
-            reach = [lag.solve(mu_p, mu_q, pd_, qd_, warm=a) for a in kept]
-            if not any(t.success and t.value <= c.value + ANCHOR_RTOL * max(1.0, abs(c.value)) for t in reach):
-                kept.append(c)
-        anchors[b] = kept
-    return anchors
-
-
-def continued_minimiser(lag, anchors: list, mu_p, mu_q, pd_, qd_):
-    """The continuation solve of one target: from every anchor (primal-dual warm start), the
-    successful minimiser of lowest L_mu; the flat-start solve where none succeeds (or there is
-    no anchor).  Returns (result, start label: ``anchor<i>`` or ``flat``) with the iterations and
-    IPOPT times of every solve made summed into the result."""
-    tries = [lag.solve(mu_p, mu_q, pd_, qd_, warm=a) for a in anchors]
-    ok = [i for i, t in enumerate(tries) if t.success]
-    if ok:
-        i = min(ok, key=lambda j: tries[j].value)
-        best, label = tries[i], f"anchor{i}"
-    else:
-        best, label = lag.solve(mu_p, mu_q, pd_, qd_), "flat"
-        tries.append(best)
-    best.iterations = sum(t.iterations for t in tries)
-    best.solve_time_s = float(sum(t.solve_time_s for t in tries))
-    return best, label
-
-
-def lagrangian_targets(spec: DatasetSpec, solutions: pd.DataFrame, samples: pd.DataFrame, variant: str,
-                       branches: list[Branch] | None = None) -> pd.DataFrame:
-    """The partial-Lagrangian minimiser (variant ``variant``) at each successful solution's own
-    multipliers: one row per (sample, branch) of ``solutions``, columns ``lag_<variant>_*``; a row
-    whose solution failed is kept with status ``not_solved`` and NaN arrays.
-
-    ``spec.lagrangian_solve``: ``flat``, every minimiser from the variant's fixed start; or
-    ``continuation`` (needs ``branches``): from the branch's anchors (:func:`lagrangian_anchors`,
-    :func:`continued_minimiser`).  ``lag_<variant>_start`` records which start gave each target;
-    iterations and times are those of every solve the target took."""
-    from acopfbench.opf.lagrangian import make_lagrangian
-    ctx = _context(spec)
-    if variant not in ctx["lag"]:
-        ctx["lag"][variant] = make_lagrangian(spec.net, variant)
-    lag = ctx["lag"][variant]
-    cont = spec.lagrangian_solve == "continuation"
-    if cont:
-        if branches is None:
-            raise ValueError("data.lagrangian_solve=continuation: lagrangian_targets needs the nominal branches")
-        if variant not in ctx.setdefault("anchors", {}):
-            ctx["anchors"][variant] = lagrangian_anchors(spec, branches, lag)
-        anchors = ctx["anchors"][variant]
-    loads = samples.set_index("sample")
-    v = variant
-    rows = []
-    for r in solutions.itertuples():
-        row = {"sample": int(r.sample), "branch": int(r.branch)}
-        if r.status == "ok":
-            pd_, qd_ = loads.at[r.sample, "pd"], loads.at[r.sample, "qd"]
-            if cont:
-                lr, start = continued_minimiser(lag, anchors.get(int(r.branch), []), r.lam_p, r.lam_q, pd_, qd_)
-            else:
-                lr = lag.solve(r.lam_p, r.lam_q, pd_, qd_)
-                start = lr.start
-            row.update({f"lag_{v}_status": lr.status, f"lag_{v}_success": bool(lr.success),
-                        f"lag_{v}_iterations": lr.iterations, f"lag_{v}_time_s": lr.solve_time_s,
-                        f"lag_{v}_start": start,
-                        f"lag_{v}_vm": lr.vm, f"lag_{v}_va": lr.va, f"lag_{v}_pg": lr.pg, f"lag_{v}_qg": lr.qg})
-        else:
-            nanv, nang = np.full(spec.net.n_bus, np.nan), np.full(spec.net.n_gen, np.nan)
-            row.update({f"lag_{v}_status": "not_solved", f"lag_{v}_success": False, f"lag_{v}_iterations": -1,
-                        f"lag_{v}_time_s": np.nan, f"lag_{v}_start": "",
-                        f"lag_{v}_vm": nanv, f"lag_{v}_va": nanv,
-                        f"lag_{v}_pg": nang, f"lag_{v}_qg": nang})
-        rows.append(row)
-    return frame(rows)
 
 
 def frame(rows: list[dict]) -> pd.DataFrame:

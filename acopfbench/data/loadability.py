@@ -18,7 +18,8 @@ def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None) -> t
     nearest feasible one below it, the flat start as the fallback), to ``tol`` relative; search up
     to ``hi``.  Returns (u*, a record of the trials).  IPOPT's failure is no proof of infeasibility:
     u* is the solver's loadability, as gridfm-datakit defines its bound."""
-    from acopfbench.opf.acopf import ACOPF, warm_start
+    from acopfbench.opf.acopf import ACOPF
+    from acopfbench.opf.start import warm_start
     nlp = nlp or ACOPF(net)
     trials = []
 

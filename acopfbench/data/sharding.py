@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.core.threads import keep_worker_models, one_thread_per_process
-from acopfbench.data.labelling import Branch, label_samples, lagrangian_targets
+from acopfbench.data.labelling import Branch, label_samples
+from acopfbench.data.targets import lagrangian_targets
 from acopfbench.data.spec import DatasetSpec
 from acopfbench.data.store import DatasetStore
 
@@ -82,7 +83,7 @@ def label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address,
     loky) or on a Dask cluster, with a progress bar over their loads."""
     from joblib import Parallel, delayed, parallel_config
 
-    one_thread_per_process(force=True)
+    one_thread_per_process(force=True)  # the workers' setting: joblib hands it to loky's, a local cluster inherits it
     from acopfbench.core.progress import Progress
 
     bar = Progress(len(todo) * spec.shard_size, desc=f"label {spec.net.name}", unit="load", logger=log,
@@ -91,7 +92,9 @@ def label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address,
     client = None
     if backend == "dask":
         from dask.distributed import Client
+        from acopfbench.data.dask_plugin import OneThreadPerWorker
         client = Client(scheduler_address) if scheduler_address else Client(processes=True)
+        client.register_plugin(OneThreadPerWorker())  # workers of a cluster do not inherit this environment
         cfg = {"backend": "dask", "n_jobs": n_jobs}
     store = DatasetStore(Path(root))
     units = work_units(todo, store, workers(backend, n_jobs))

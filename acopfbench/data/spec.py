@@ -13,14 +13,14 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 
-from acopfbench import __version__
+from acopfbench.core.versions import __version__
 from acopfbench.opf import lagrangian
 from acopfbench.certify import relaxation
-from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS, WARM_START_OPTIONS
-from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.opf.acopf import ACOPF_IPOPT_OPTIONS
+from acopfbench.opf.start import WARM_START_OPTIONS
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.core.errors import ConfigError
-from acopfbench.data.checks import (CERTIFICATE_CHOICES, LAGRANGIAN_SOLVES,  # noqa: F401  (re-exported)
-                                     certificate_choice, check_count)
+from acopfbench.data.checks import LAGRANGIAN_SOLVES, certificate_choice, check_count
 from acopfbench.grid.network import Network
 from acopfbench.data.samplers import Sampler, UniformPerBus
 from acopfbench.certify.relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
@@ -60,7 +60,7 @@ class DatasetSpec:
     warm_options: dict = field(default_factory=lambda: dict(WARM_START_OPTIONS))
     shard_size: int = 100
     #: how the Lagrangian targets are minimised: "flat" (each from the variant's fixed start) or
-    #: "continuation" (from anchors, :func:`acopfbench.data.labelling.lagrangian_targets`)
+    #: "continuation" (from anchors, :func:`acopfbench.data.targets.lagrangian_targets`)
     lagrangian_solve: str = "flat"
     #: the load sampler (:mod:`acopfbench.data.samplers`); None: ``uniform_per_bus`` with ``variation``
     #: (the paper's draw, whose content, hence every key made before samplers existed, is unchanged;
@@ -140,7 +140,7 @@ class DatasetSpec:
             return _relaxation_settings()
         if not self.certificate:
             return None
-        from acopfbench.certify.certificate import relaxation_settings
+        from acopfbench.certify.conic import relaxation_settings
         return {**relaxation_settings(self.certificate), "formulation_version": RELAXATION_VERSION}
 
     def key(self) -> str:

@@ -40,7 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from acopfbench.core.errors import CacheIntegrityError
-from acopfbench.data.manifest import MANIFEST, MANIFEST_FORMAT, MANIFEST_LOCK, Manifest, sha256  # noqa: F401  (re-exported)
+from acopfbench.data.manifest import MANIFEST, Manifest, sha256
 
 log = logging.getLogger(__name__)
 

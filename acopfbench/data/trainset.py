@@ -1,6 +1,6 @@
 """Training and test sets of a labelled dataset with an exact share of strictly local labels.
 
-(:func:`training_set`, re-exported by :mod:`acopfbench.data.dataset`.)  The samples without a global
+(:func:`training_set`.)  The samples without a global
 label are skipped (counted in ``info``; ``keep_infeasible`` hands the infeasible and failed ones to
 the method apart, for infeasibility-detection work); the test split is always labelled global.
 """
@@ -15,8 +15,7 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.core.errors import ConfigError, DatasetError
-from acopfbench.data.checks import (LOCAL_SHORTFALL, _sizes, check_local_frac, check_test_frac,  # noqa: F401  (re-exported)
-                                    min_samples)
+from acopfbench.data.checks import LOCAL_SHORTFALL, _sizes, check_local_frac, check_test_frac, min_samples
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acopfbench.opf.acopf import ACOPF, SolveResult, Start
+from acopfbench.opf.acopf import ACOPF, SolveResult
+from acopfbench.opf.start import Start
 from acopfbench.discovery.strategies import STRATEGY_VERSIONS, Task, run_task
 from acopfbench.core.errors import CacheIntegrityError
 from acopfbench.core.threads import keep_worker_models
@@ -68,7 +69,7 @@ def to_result(nlp: ACOPF, rec: Record, pd, qd) -> SolveResult:
                        lam_x=np.asarray(rec.lam_x, float), lam_g=np.asarray(rec.lam_g, float), f=float("nan"),
                        finite=bool(np.all(np.isfinite(x))), iterations=int(rec.iterations),
                        solve_time_s=float(rec.solve_time_s))
-    return nlp._result(out, pd, qd, Start(rec.kind, x), dict(rec.options))
+    return nlp.result(out, pd, qd, Start(rec.kind, x), dict(rec.options))
 
 
 def _write(path: Path, rec: Record) -> None:
@@ -130,6 +131,9 @@ def run_tasks(nlp: ACOPF, tasks: list[Task], pd, qd, n_jobs: int = 1, cache: str
             done(i, path, Record.of(run_task(nlp, t, pd, qd)))
     else:
         from joblib import Parallel, cpu_count, delayed
+
+        from acopfbench.core.threads import one_thread_per_process
+        one_thread_per_process()  # loky's workers inherit it: one IPOPT thread each, as in the entry points
         workers = cpu_count() if n_jobs < 0 else n_jobs
         # small chunks (a few starts each): a failing start takes seconds, so a round ends within
         # about one chunk's time of its last start on every worker instead of one worker finishing

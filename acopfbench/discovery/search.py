@@ -50,10 +50,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from acopfbench.opf.acopf import ACOPF, SolveResult
-from acopfbench.discovery.cycles import adjacency, fundamental_cycles, winding_angles  # noqa: F401  (re-exported)
 from acopfbench.discovery.runner import run_tasks
-from acopfbench.discovery.strategies import GAUSSIAN_SIGMAS, STRATEGIES, Task, base_tasks, walk_toggles  # noqa: F401  (re-exported)
-from acopfbench.discovery.settings import BASE_SETTINGS, DiscoverySettings  # noqa: F401  (re-exported)
+from acopfbench.discovery.strategies import GAUSSIAN_SIGMAS, Task, base_tasks, walk_toggles
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.grid.network import Network
 from acopfbench.core.progress import Progress, emit_metrics
 from acopfbench.core.tolerances import SAME_POINT_OBJ_RTOL as OBJ_RTOL

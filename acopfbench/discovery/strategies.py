@@ -44,7 +44,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from acopfbench.opf.acopf import ACOPF, SolveResult, Start, flat_start
+from acopfbench.opf.acopf import ACOPF, SolveResult
+from acopfbench.opf.start import Start, flat_start
 from acopfbench.discovery.cycles import adjacency, fundamental_cycles, winding_angles
 
 #: Standard deviations (rad) of the Gaussian angle restarts, ``n_gaussian // 2`` starts each.
@@ -132,10 +133,12 @@ def box_point(nlp: ACOPF, rng, uniform_angles: bool) -> np.ndarray:
 
 
 def _modified_solver(nlp: ACOPF, name: str, n: int = 0):
-    """CasADi solvers of the modified problems, built once per ACOPF object and kept on it."""
-    cache = nlp.__dict__.setdefault("_discovery_solvers", {})
-    if (name, n) in cache:
-        return cache[(name, n)]
+    """CasADi solvers of the modified problems, built once per ACOPF object and kept in its
+    solver cache (:meth:`~acopfbench.opf.acopf.ACOPF.cached_solver`)."""
+    return nlp.cached_solver(("discovery", name, n), lambda: _build_modified(nlp, name, n))
+
+
+def _build_modified(nlp: ACOPF, name: str, n: int):
     x = nlp.x
     if name == "objective":
         c = ca.SX.sym("c", nlp.nx)
@@ -150,10 +153,7 @@ def _modified_solver(nlp: ACOPF, name: str, n: int = 0):
             rows = [ca.sumsqr((nlp.pg - refs[nlp.i_pg, k]) / width) for k in range(n)]
         prob = {"x": x, "p": ca.vertcat(nlp.nlp["p"], ca.vec(refs)), "f": nlp.f, "g": ca.vertcat(nlp.g, *rows)}
     opts = nlp.merged_options({"max_iter": MODIFIED_MAX_ITER})
-    solver = ca.nlpsol(f"discovery_{name}_{n}", "ipopt", prob,
-                       {"ipopt": opts, "print_time": False, "error_on_fail": False})
-    cache[(name, n)] = solver
-    return solver
+    return ca.nlpsol(f"discovery_{name}_{n}", "ipopt", prob, {"ipopt": opts, "print_time": False, "error_on_fail": False})
 
 
 def _polish(nlp: ACOPF, x, pd, qd, kind: str) -> SolveResult:
@@ -164,7 +164,7 @@ def _failed_modified(nlp: ACOPF, out, pd, qd, kind: str) -> SolveResult:
     """A modified solve that failed, recorded with its status (``modified:<IPOPT status>``), never a success."""
     ng = nlp.ng_constraints
     out = dataclasses.replace(out, converged=False, status=f"modified:{out.status}", lam_g=out.lam_g[:ng])
-    return nlp._result(out, pd, qd, Start(kind, out.x), nlp.merged_options(None))
+    return nlp.result(out, pd, qd, Start(kind, out.x), nlp.merged_options(None))
 
 
 def _finish(nlp: ACOPF, out, pd, qd, kind: str) -> SolveResult:
@@ -214,67 +214,94 @@ def walk_toggles(net, pg) -> list[tuple[int, int]]:
     return [(int(j), v) for j in np.flatnonzero(ok) for v in (-1, 0, 1) if v != base[j]]
 
 
+def _flat(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    return nlp.solve(pd, qd, start=flat_start(nlp))
+
+
+def _angles(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    """The base search's angle starts (``task.va``), vm, pg, qg of the flat start."""
+    if task.va is None:
+        raise ValueError(f"discovery strategy {task.strategy!r} needs the angles of its start (Task.va)")
+    _, vm0, pg0, qg0 = nlp.unpack(flat_start(nlp).x0)
+    return nlp.solve(pd, qd, start=Start(kind, nlp.pack(np.asarray(task.va), vm0, pg0, qg0)))
+
+
+def _box(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    x0 = box_point(nlp, rng, uniform_angles=bool(task.index % 2))
+    return nlp.solve(pd, qd, start=Start(kind, x0), options=OPTION_SETS[task.index % len(OPTION_SETS)])
+
+
+def _objective(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    net = nlp.net
+    c = np.zeros(nlp.nx)
+    c[nlp.i_pg] = rng.standard_normal(net.n_gen)
+    if task.index % 2:
+        c[nlp.i_vm] = rng.standard_normal(net.n_bus)
+        c[nlp.i_qg] = rng.standard_normal(net.n_gen)
+    out = nlp.run(_modified_solver(nlp, "objective"), x0=flat_start(nlp).x0, p=np.r_[pd, qd, c], lbx=nlp.lbx,
+                  ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    return _finish(nlp, out, pd, qd, kind)
+
+
+def _perturb(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    net = nlp.net
+    va, vm, pg, qg = nlp.unpack(np.asarray(task.refs[0], float))
+    s = PERTURB_SIGMAS[task.index % len(PERTURB_SIGMAS)]
+    va = va + s * rng.standard_normal(net.n_bus)
+    va[net.ref] = net.va0[net.ref]
+    vm = vm + 0.02 * rng.standard_normal(net.n_bus)
+    out = [va, vm]
+    for v, lo, hi in ((pg, net.pmin, net.pmax), (qg, net.qmin, net.qmax)):
+        width = np.diff(np.array(_finite_box(lo, hi)), axis=0)[0]
+        out.append(v + 0.2 * width * rng.standard_normal(len(v)))
+    return nlp.solve(pd, qd, start=Start(kind, np.clip(nlp.pack(*out), nlp.lbx, nlp.ubx)))
+
+
+def _limits(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    ref = np.asarray(task.refs[0], float)
+    lbx, ubx = limit_pattern(nlp, ref, rng, toggles=1 + task.index % 3, sparse=bool(task.index % 2))
+    x0 = box_point(nlp, rng, uniform_angles=False) if task.index % 3 else ref
+    out = nlp.run(nlp.solver({"max_iter": MODIFIED_MAX_ITER}), x0=np.clip(x0, lbx, ubx), p=np.r_[pd, qd],
+                  lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    return _finish(nlp, out, pd, qd, kind)
+
+
+def _walk(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    x = np.asarray(task.refs[0], float)
+    at = dispatch_pattern(nlp.net, x[nlp.i_pg])
+    j, v = task.toggle
+    at[j] = v
+    lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
+    ip = np.arange(nlp.i_pg.start, nlp.i_pg.stop)
+    for k in np.flatnonzero(at):
+        lbx[ip[k]] = ubx[ip[k]] = nlp.lbx[ip[k]] if at[k] < 0 else nlp.ubx[ip[k]]
+    out = nlp.run(nlp.solver({"max_iter": MODIFIED_MAX_ITER}), x0=np.clip(x, lbx, ubx), p=np.r_[pd, qd],
+                  lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    return _finish(nlp, out, pd, qd, kind)
+
+
+def _exclude(nlp: ACOPF, task: Task, pd, qd, rng, kind) -> SolveResult:
+    refs = [np.asarray(r, float) for r in task.refs]
+    x0 = box_point(nlp, rng, uniform_angles=False)
+    r = EXCLUDE_RADII[(task.index // 2) % len(EXCLUDE_RADII)]
+    n = len(refs)
+    out = nlp.run(_modified_solver(nlp, "exclude_pg" if task.index % 2 else "exclude", n), x0=x0,
+                  p=np.r_[pd, qd, np.concatenate(refs)], lbx=nlp.lbx, ubx=nlp.ubx,
+                  lbg=np.r_[nlp.lbg, np.full(n, r * r)], ubg=np.r_[nlp.ubg, np.full(n, np.inf)])
+    return _finish(nlp, out, pd, qd, kind)
+
+
+#: strategy -> its start function ``(nlp, task, pd, qd, rng, kind) -> SolveResult``; the base
+#: search's angle strategies share :func:`_angles` (their angles come with the task).
+START_FUNCTIONS = {"flat": _flat, "gaussian": _angles, "uniform": _angles, "winding": _angles,
+                   "winding_pair": _angles, "box": _box, "objective": _objective, "perturb": _perturb,
+                   "limits": _limits, "exclude": _exclude, "walk": _walk}
+
+
 def run_task(nlp: ACOPF, task: Task, pd, qd) -> SolveResult:
     """Solve ``task`` on ``nlp`` at loads (pd, qd); the result is always one of the unmodified ACOPF."""
     if task.strategy not in STRATEGIES:
         raise ValueError(f"unknown discovery strategy {task.strategy!r}; valid: {', '.join(STRATEGIES)}")
-    net = nlp.net
     rng = np.random.default_rng([task.seed, STRATEGIES.index(task.strategy), task.index])
-    kind = task.label
-    if task.strategy == "flat":
-        return nlp.solve(pd, qd, start=flat_start(nlp))
-    if task.va is not None:
-        _, vm0, pg0, qg0 = nlp.unpack(flat_start(nlp).x0)
-        return nlp.solve(pd, qd, start=Start(kind, nlp.pack(np.asarray(task.va), vm0, pg0, qg0)))
-    if task.strategy == "box":
-        x0 = box_point(nlp, rng, uniform_angles=bool(task.index % 2))
-        return nlp.solve(pd, qd, start=Start(kind, x0), options=OPTION_SETS[task.index % len(OPTION_SETS)])
-    p = np.r_[pd, qd]
-    if task.strategy == "objective":
-        c = np.zeros(nlp.nx)
-        c[nlp.i_pg] = rng.standard_normal(net.n_gen)
-        if task.index % 2:
-            c[nlp.i_vm] = rng.standard_normal(net.n_bus)
-            c[nlp.i_qg] = rng.standard_normal(net.n_gen)
-        x0 = flat_start(nlp).x0
-        out = nlp.run(_modified_solver(nlp, "objective"), x0=x0, p=np.r_[p, c], lbx=nlp.lbx, ubx=nlp.ubx,
-                      lbg=nlp.lbg, ubg=nlp.ubg)
-        return _finish(nlp, out, pd, qd, kind)
-    refs = [np.asarray(r, float) for r in task.refs]
-    if task.strategy == "perturb":
-        va, vm, pg, qg = nlp.unpack(refs[0])
-        s = PERTURB_SIGMAS[task.index % len(PERTURB_SIGMAS)]
-        va = va + s * rng.standard_normal(net.n_bus)
-        va[net.ref] = net.va0[net.ref]
-        vm = vm + 0.02 * rng.standard_normal(net.n_bus)
-        out = [va, vm]
-        for v, lo, hi in ((pg, net.pmin, net.pmax), (qg, net.qmin, net.qmax)):
-            width = np.diff(np.array(_finite_box(lo, hi)), axis=0)[0]
-            out.append(v + 0.2 * width * rng.standard_normal(len(v)))
-        return nlp.solve(pd, qd, start=Start(kind, np.clip(nlp.pack(*out), nlp.lbx, nlp.ubx)))
-    if task.strategy == "limits":
-        lbx, ubx = limit_pattern(nlp, refs[0], rng, toggles=1 + task.index % 3, sparse=bool(task.index % 2))
-        x0 = box_point(nlp, rng, uniform_angles=False) if task.index % 3 else refs[0]
-        out = nlp.run(nlp.solver({"max_iter": MODIFIED_MAX_ITER}), x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx,
-                      lbg=nlp.lbg, ubg=nlp.ubg)
-        return _finish(nlp, out, pd, qd, kind)
-    if task.strategy == "walk":
-        x = refs[0]
-        at = dispatch_pattern(net, x[nlp.i_pg])
-        j, v = task.toggle
-        at[j] = v
-        lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
-        ip = np.arange(nlp.i_pg.start, nlp.i_pg.stop)
-        for k in np.flatnonzero(at):
-            lbx[ip[k]] = ubx[ip[k]] = nlp.lbx[ip[k]] if at[k] < 0 else nlp.ubx[ip[k]]
-        out = nlp.run(nlp.solver({"max_iter": MODIFIED_MAX_ITER}), x0=np.clip(x, lbx, ubx), p=p, lbx=lbx, ubx=ubx,
-                      lbg=nlp.lbg, ubg=nlp.ubg)
-        return _finish(nlp, out, pd, qd, kind)
-    if task.strategy == "exclude":
-        x0 = box_point(nlp, rng, uniform_angles=False)
-        r = EXCLUDE_RADII[(task.index // 2) % len(EXCLUDE_RADII)]
-        n = len(refs)
-        out = nlp.run(_modified_solver(nlp, "exclude_pg" if task.index % 2 else "exclude", n), x0=x0, p=np.r_[p, np.concatenate(refs)], lbx=nlp.lbx,
-                      ubx=nlp.ubx, lbg=np.r_[nlp.lbg, np.full(n, r * r)], ubg=np.r_[nlp.ubg, np.full(n, np.inf)])
-        return _finish(nlp, out, pd, qd, kind)
-    raise ValueError(f"discovery strategy {task.strategy!r} needs the angles of its start (Task.va)")
+    start = _angles if task.va is not None and task.strategy != "flat" else START_FUNCTIONS[task.strategy]
+    return start(nlp, task, pd, qd, rng, task.label)

@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from acopfbench.core.errors import InputError
-from acopfbench.grid.matexpr import MAX_NESTING, ExprError, Parser, clip, evaluate  # noqa: F401  (MAX_NESTING, evaluate re-exported)
+from acopfbench.grid.matexpr import ExprError, Parser, clip, evaluate
 from acopfbench.grid import fields
-from acopfbench.grid.fields import REQUIRED_TABLES  # noqa: F401  (re-exported)
+from acopfbench.grid.fields import REQUIRED_TABLES
 
 # MATPOWER column indices (0-based), named as in MATPOWER's idx_bus / idx_gen / idx_brch / idx_cost.
 BUS_I, BUS_TYPE, PD, QD, GS, BS, BUS_AREA, VM, VA, BASE_KV, ZONE, VMAX, VMIN = range(13)

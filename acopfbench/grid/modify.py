@@ -4,18 +4,14 @@ al. archive uses to make its variants, so that a variant needs no edited file.
 Each modification is a one-key mapping (several keys in one mapping apply in the order written),
 values in MATPOWER's units (MW, MVAr, p.u. voltages, as in the file), optionally restricted to
 some elements by ``buses`` (bus numbers), ``gens`` (1-based rows of ``mpc.gen``) or ``branches``
-(1-based rows of ``mpc.branch``):
+(1-based rows of ``mpc.branch``).  The kinds are the entries of :data:`KINDS`, each with what it
+does (``load: 0.9`` scales every load, ``vm: [0.9, 1.1]`` sets the voltage bounds, ``rate: 2``
+doubles the line limits, ``drop_line_limits: true``, ``linear_cost: true``, ...).
 
-============================  =================================================================
-``load: s``                   scale every load's P and Q by ``s`` (``load_p``, ``load_q``: one of them)
-``vm: [lo, hi]``              set the voltage bounds (``vmin: lo``, ``vmax: hi``: one side)
-``vm_scale: [a, b]``          multiply vmin by ``a`` and vmax by ``b``
-``qmin: q``, ``qmax: q``      set generators' Q bounds (MVAr)
-``pg_scale: s``               scale generators' Pmin and Pmax by ``s`` (``qg_scale``: Qmin, Qmax)
-``rate: s``                   scale line limits (RATE_A) by ``s > 0`` (unlimited lines stay unlimited)
-``drop_line_limits: true``    no thermal limits
-``linear_cost: true``         keep only the constant and linear cost terms
-============================  =================================================================
+A modification changes the parsed case's tables only (MATPOWER's units, through the named columns
+of :mod:`acopfbench.grid.matpower`); the network is then built and validated once from the
+modified tables (:func:`~acopfbench.grid.network.from_case`), so that the network solved and a
+file written from its ``case`` are the same network.
 
 ``apply_modifications`` returns a modified copy; its name carries a short label of the changes
 (``WB5+vm0.9_1.1``), its :meth:`~acopfbench.grid.network.Network.fingerprint` (hence every cache
@@ -30,21 +26,23 @@ import copy
 import functools
 import json
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from acopfbench.core.errors import ConfigError
+from acopfbench.core.errors import ConfigError, NetworkError
+from acopfbench.grid import matpower as mp
 from acopfbench.grid.network import from_case
 
+#: the key that selects each element's entries, and the element (file rows) it selects
 SELECTORS = ("buses", "gens", "branches")
-KINDS = ("load", "load_p", "load_q", "vm", "vmin", "vmax", "vm_scale", "qmin", "qmax", "pg_scale", "qg_scale",
-         "rate", "drop_line_limits", "linear_cost")
+_SELECTOR = {"bus": "buses", "gen": "gens", "branch": "branches"}
 
 
-def _where(i: int, key: str) -> str:
-    return f"modify[{i}].{key}"
-
+# ------------------------------------------------------------------------------------------------
+# checks of a modification's value: (value, where) -> the value to apply, or ConfigError
+# ------------------------------------------------------------------------------------------------
 
 def _scale(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
@@ -62,13 +60,6 @@ def _limit_scale(value, where: str) -> float:
     return s
 
 
-def _shown(values, n: int = 8) -> str:
-    """At most ``n`` of ``values`` for an error message, with the count of the rest."""
-    values = list(values)
-    more = f", ... ({len(values) - n} more)" if len(values) > n else ""
-    return "[" + ", ".join(str(v) for v in values[:n]) + more + "]"
-
-
 def _number(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise ConfigError(f"{where}={value!r}: expected a finite number")
@@ -81,121 +72,161 @@ def _pair(value, where: str, check=_number) -> tuple[float, float]:
     return check(value[0], where), check(value[1], where)
 
 
-def _selected(net, mod: Mapping, i: int, element: str) -> np.ndarray:
-    """Internal indices of the ``element`` ("bus", "gen", "branch") entries a modification selects."""
-    key = {"bus": "buses", "gen": "gens", "branch": "branches"}[element]
-    n = {"bus": net.n_bus, "gen": net.n_gen, "branch": net.n_branch}[element]
+def _scale_pair(value, where: str) -> tuple[float, float]:
+    return _pair(value, where, _scale)
+
+
+def _true(value, where: str) -> bool:
+    if value is not True:
+        raise ConfigError(f"{where}={value!r}: expected true")
+    return True
+
+
+# ------------------------------------------------------------------------------------------------
+# changes to the tables: (case, rows, every, value) -> what is wrong with the result, or None;
+# ``rows``: the file rows selected, ``every``: the rows of every in-service entry of the element
+# ------------------------------------------------------------------------------------------------
+
+def _columns(table: str, *cols: int, scale: bool = False, after: Callable | None = None) -> Callable:
+    """Set (``scale``: multiply) columns ``cols`` of ``table`` at the selected rows to the value, a
+    pair giving one value per column; then ``after`` (the rows of every in-service entry) says what
+    is wrong, if anything."""
+    def change(case, rows, every, value):
+        t = case.tables[table]
+        for col, v in zip(cols, value if isinstance(value, tuple) else (value,) * len(cols)):
+            t[rows, col] = t[rows, col] * v if scale else v
+        return after(t[every]) if after else None
+    return change
+
+
+def _voltage_order(bus: np.ndarray) -> str | None:
+    if np.any(bus[:, mp.VMIN] < 0) or np.any(bus[:, mp.VMIN] > bus[:, mp.VMAX]):
+        return "leaves vmin above vmax (or below 0) at some bus"
+    return None
+
+
+def _q_order(gen: np.ndarray) -> str | None:
+    return "leaves Qmin above Qmax at some generator" if np.any(gen[:, mp.QMIN] > gen[:, mp.QMAX]) else None
+
+
+def _limit(rate: np.ndarray, base: float) -> np.ndarray:
+    """The limit the network reads from RATE_A (p.u.; 0: MATPOWER's "unlimited")."""
+    return np.abs(rate) / base
+
+
+def _scale_rates(case, rows, every, s: float) -> str | None:
+    """RATE_A times ``s``; refused where a limit would underflow to 0, MATPOWER's "unlimited"."""
+    br = case.tables["branch"]
+    before, scaled = br[rows, mp.RATE_A], br[rows, mp.RATE_A] * s
+    limited = np.isfinite(_limit(before, case.base_mva)) & (_limit(before, case.base_mva) > 0)
+    lost = np.flatnonzero(limited & (_limit(scaled, case.base_mva) <= 0))
+    if lost.size:
+        return (f"scales the limit of branch row {int(rows[lost[0]]) + 1} to 0, which MATPOWER reads as "
+                f"unlimited; expected a larger factor")
+    br[rows, mp.RATE_A] = scaled
+    return None
+
+
+def _drop_line_limits(case, rows, every, _) -> None:
+    case.tables["branch"][rows, mp.RATE_A] = 0.0  # MATPOWER's "unlimited"
+
+
+def _linear_cost(case, rows, every, _) -> None:
+    """Zero the polynomial costs' coefficients above the linear one (gencost row r is gen row r's)."""
+    gc = case.tables["gencost"]
+    for r in rows:
+        n = int(gc[r, mp.NCOST])  # coefficients from the highest degree down, from column COST
+        if int(gc[r, mp.MODEL]) == mp.POLYNOMIAL and n > 2:
+            gc[r, mp.COST:mp.COST + n - 2] = 0.0
+
+
+# ------------------------------------------------------------------------------------------------
+# the kinds
+# ------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Kind:
+    """A kind of modification: the ``element`` whose entries it changes (``"bus"``, ``"gen"`` or
+    ``"branch"``, selected by ``buses``, ``gens`` or ``branches``), the ``check`` of its value
+    (value, where) -> the value to apply, and its ``change`` to the MATPOWER tables (case, rows,
+    every, value) -> what is wrong with the result or None (module comments above)."""
+
+    element: str
+    check: Callable
+    change: Callable
+    doc: str
+
+
+#: Every kind of modification, by its key (a new kind is one entry here, and its test).
+KINDS: dict[str, Kind] = {
+    "load": Kind("bus", _scale, _columns("bus", mp.PD, mp.QD, scale=True), "scale every load's P and Q by s"),
+    "load_p": Kind("bus", _scale, _columns("bus", mp.PD, scale=True), "scale every load's P by s"),
+    "load_q": Kind("bus", _scale, _columns("bus", mp.QD, scale=True), "scale every load's Q by s"),
+    "vm": Kind("bus", _pair, _columns("bus", mp.VMIN, mp.VMAX, after=_voltage_order),
+               "set the voltage bounds to [lo, hi] (p.u.)"),
+    "vmin": Kind("bus", _number, _columns("bus", mp.VMIN, after=_voltage_order), "set the voltage lower bound"),
+    "vmax": Kind("bus", _number, _columns("bus", mp.VMAX, after=_voltage_order), "set the voltage upper bound"),
+    "vm_scale": Kind("bus", _scale_pair, _columns("bus", mp.VMIN, mp.VMAX, scale=True, after=_voltage_order),
+                     "[a, b]: multiply vmin by a and vmax by b"),
+    "qmin": Kind("gen", _number, _columns("gen", mp.QMIN, after=_q_order), "set generators' Qmin (MVAr)"),
+    "qmax": Kind("gen", _number, _columns("gen", mp.QMAX, after=_q_order), "set generators' Qmax (MVAr)"),
+    "pg_scale": Kind("gen", _scale, _columns("gen", mp.PMIN, mp.PMAX, scale=True),
+                     "scale generators' Pmin and Pmax by s"),
+    "qg_scale": Kind("gen", _scale, _columns("gen", mp.QMIN, mp.QMAX, scale=True),
+                     "scale generators' Qmin and Qmax by s"),
+    "rate": Kind("branch", _limit_scale, _scale_rates,
+                 "scale line limits (RATE_A) by s > 0 (unlimited lines stay unlimited)"),
+    "drop_line_limits": Kind("branch", _true, _drop_line_limits, "true: no thermal limits"),
+    "linear_cost": Kind("gen", _true, _linear_cost, "true: keep only the constant and linear cost terms"),
+}
+
+
+# ------------------------------------------------------------------------------------------------
+# applying them
+# ------------------------------------------------------------------------------------------------
+
+def _where(i: int, key: str) -> str:
+    return f"modify[{i}].{key}"
+
+
+def _shown(values, n: int = 8) -> str:
+    """At most ``n`` of ``values`` for an error message, with the count of the rest."""
+    values = list(values)
+    more = f", ... ({len(values) - n} more)" if len(values) > n else ""
+    return "[" + ", ".join(str(v) for v in values[:n]) + more + "]"
+
+
+def _selected(net, mod: Mapping, i: int, element: str) -> tuple[np.ndarray, np.ndarray]:
+    """(the file rows of the ``element`` ("bus", "gen", "branch") entries a modification selects,
+    the file rows of every in-service entry of ``element``)."""
+    key = _SELECTOR[element]
+    every = {"bus": net.bus_rows, "gen": net.gen_rows, "branch": net.branch_rows}[element]
     others = [s for s in SELECTORS if s in mod and s != key]
     if others:
         raise ConfigError(f"{_where(i, others[0])}: this modification acts on {element} entries; select them with {key}")
     if key not in mod:
-        return np.arange(n)
+        return every, every
     want = [int(x) for x in np.atleast_1d(mod[key])]
     if element == "bus":
         lookup = {int(b): k for k, b in enumerate(net.bus_ids)}
-        bad = [b for b in want if int(b) not in lookup]
-        idx = [lookup.get(int(b), -1) for b in want]
     else:
-        rows = net.gen_rows if element == "gen" else net.branch_rows
-        lookup = {int(r) + 1: k for k, r in enumerate(rows)}
-        bad = [r for r in want if int(r) not in lookup]
-        idx = [lookup.get(int(r), -1) for r in want]
+        lookup = {int(r) + 1: k for k, r in enumerate(every)}
+    bad = [x for x in want if x not in lookup]
     if bad:
         raise ConfigError(f"{_where(i, key)}={_shown(want)}: {element} {bad[0]} is not in {net.name}"
                           f"{f' ({len(bad)} of the {len(want)} given are not)' if len(bad) > 1 else ''}")
-    return np.array(idx, dtype=int)
+    return every[np.array([lookup[x] for x in want], dtype=int)], every
 
 
-def _apply_one(net, key: str, value, mod: Mapping, i: int) -> None:
-    w = _where(i, key)
-    base = net.base_mva
-    if key in ("load", "load_p", "load_q"):
-        s, b = _scale(value, w), _selected(net, mod, i, "bus")
-        if key != "load_q":
-            net.pd[b] = net.pd[b] * s
-        if key != "load_p":
-            net.qd[b] = net.qd[b] * s
-    elif key in ("vm", "vmin", "vmax", "vm_scale"):
-        b = _selected(net, mod, i, "bus")
-        if key == "vm":
-            net.vmin[b], net.vmax[b] = _pair(value, w)
-        elif key == "vm_scale":
-            a, c = _pair(value, w, _scale)
-            net.vmin[b], net.vmax[b] = net.vmin[b] * a, net.vmax[b] * c
-        else:
-            getattr(net, key)[b] = _number(value, w)
-        if np.any(net.vmin < 0) or np.any(net.vmin > net.vmax):
-            raise ConfigError(f"{w}={value!r}: leaves vmin above vmax (or below 0) at some bus")
-    elif key in ("qmin", "qmax"):
-        g = _selected(net, mod, i, "gen")
-        getattr(net, key)[g] = _number(value, w) / base
-        if np.any(net.qmin > net.qmax):
-            raise ConfigError(f"{w}={value!r}: leaves Qmin above Qmax at some generator")
-    elif key in ("pg_scale", "qg_scale"):
-        s, g = _scale(value, w), _selected(net, mod, i, "gen")
-        lo, hi = ("pmin", "pmax") if key == "pg_scale" else ("qmin", "qmax")
-        getattr(net, lo)[g] *= s
-        getattr(net, hi)[g] *= s
-    elif key == "rate":
-        b = _selected(net, mod, i, "branch")
-        s = _limit_scale(value, w)
-        scaled = net.rate_a[b] * s
-        lost = np.flatnonzero(np.isfinite(net.rate_a[b]) & (scaled <= 0))
-        if lost.size:  # an underflow to 0 would read as MATPOWER's "unlimited"
-            raise ConfigError(f"{w}={value!r}: scales the limit of branch row {int(net.branch_rows[b[lost[0]]]) + 1} "
-                              f"to 0, which MATPOWER reads as unlimited; expected a larger factor")
-        net.rate_a[b] = scaled
-    elif key in ("drop_line_limits", "linear_cost"):
-        if value is not True:
-            raise ConfigError(f"{w}={value!r}: expected true")
-        if key == "drop_line_limits":
-            net.rate_a[_selected(net, mod, i, "branch")] = np.inf
-        else:
-            net.cost = net.cost.copy()
-            net.cost[_selected(net, mod, i, "gen"), 2:] = 0.0
-
-
-# MATPOWER columns (0-based) each modification changes in the parsed case's tables
-_BUS = {"pd": 2, "qd": 3, "vmax": 11, "vmin": 12}
-_GEN = {"qmax": 3, "qmin": 4, "pmax": 8, "pmin": 9}
-_RATE_A = 5
-
-
-def _apply_to_case(case, net, key: str, value, mod: Mapping, i: int) -> None:
-    """The same modification on the parsed case's tables (MATPOWER units), so that a network file
-    written from ``net.case`` is the modified network."""
-    t = case.tables
-    if key in ("load", "load_p", "load_q", "vm", "vmin", "vmax", "vm_scale"):
-        rows = net.bus_rows[_selected(net, mod, i, "bus")]
-        bus = t["bus"]
-        if key in ("load", "load_p"):
-            bus[rows, _BUS["pd"]] *= value
-        if key in ("load", "load_q"):
-            bus[rows, _BUS["qd"]] *= value
-        if key == "vm":
-            bus[rows, _BUS["vmin"]], bus[rows, _BUS["vmax"]] = value
-        elif key == "vm_scale":
-            bus[rows, _BUS["vmin"]] *= value[0]
-            bus[rows, _BUS["vmax"]] *= value[1]
-        elif key in ("vmin", "vmax"):
-            bus[rows, _BUS[key]] = value
-    elif key in ("qmin", "qmax", "pg_scale", "qg_scale"):
-        rows = net.gen_rows[_selected(net, mod, i, "gen")]
-        gen = t["gen"]
-        if key in ("qmin", "qmax"):
-            gen[rows, _GEN[key]] = value
-        else:
-            for c in (("pmin", "pmax") if key == "pg_scale" else ("qmin", "qmax")):
-                gen[rows, _GEN[c]] *= value
-    elif key in ("rate", "drop_line_limits"):
-        rows = net.branch_rows[_selected(net, mod, i, "branch")]
-        t["branch"][rows, _RATE_A] = t["branch"][rows, _RATE_A] * value if key == "rate" else 0.0
-    elif key == "linear_cost":
-        gc = t["gencost"]
-        for r in net.gen_rows[_selected(net, mod, i, "gen")]:
-            n = int(gc[r, 3])  # NCOST: coefficients from the highest degree down, from column 4
-            if int(gc[r, 0]) == 2 and n > 2:
-                gc[r, 4:4 + n - 2] = 0.0
+def _apply(case, net, key: str, value, mod: Mapping, i: int) -> None:
+    """Modification ``key: value`` of ``mod`` (the ``i``-th) on ``case``'s tables (``net``: the
+    network they give, for the selection)."""
+    kind, where = KINDS[key], _where(i, key)
+    checked = kind.check(value, where)
+    rows, every = _selected(net, mod, i, kind.element)
+    problem = kind.change(case, rows, every, checked)
+    if problem:
+        raise ConfigError(f"{where}={value!r}: {problem}")
 
 
 def _fmt(x) -> str:
@@ -263,7 +294,7 @@ def normalise(mods) -> list[dict]:
         for k in mod:
             if k not in KINDS and k not in SELECTORS:
                 import difflib
-                near = difflib.get_close_matches(str(k), KINDS + SELECTORS, n=1)
+                near = difflib.get_close_matches(str(k), (*KINDS, *SELECTORS), n=1)
                 raise ConfigError(f"modify[{i}].{k}: unknown modification"
                                   f"{f' (did you mean {near[0]}?)' if near else ''}; valid: {', '.join(KINDS)}")
         if not any(k in KINDS for k in mod):
@@ -273,27 +304,22 @@ def normalise(mods) -> list[dict]:
 
 
 def apply_modifications(net, mods):
-    """A copy of ``net`` with ``mods`` applied (``net`` itself when there are none)."""
+    """A copy of ``net`` with ``mods`` applied (``net`` itself when there are none): each
+    modification changes a copy of the parsed case's tables, and the network is built (and
+    validated) once from them."""
     mods = normalise(mods)
     if not mods:
         return net
-    case, net.case = net.case, None
-    try:
-        out = copy.deepcopy(net)
-    finally:
-        net.case = case
-    out.case = copy.deepcopy(case) if case is not None else None
+    if net.case is None:
+        raise NetworkError(f"{net.name}: no parsed case to modify (a network built by from_case has one)")
+    case = copy.deepcopy(net.case)
     for i, mod in enumerate(mods):
         for k, v in mod.items():
             if k not in SELECTORS:
-                _apply_one(out, k, v, mod, i)
-                if out.case is not None:
-                    _apply_to_case(out.case, out, k, v, mod, i)
-    if out.case is not None:
-        out.case.modifications = [*out.case.modifications, *(f"acopfbench modify: {json.dumps(m)}" for m in mods)]
-        rebuilt = from_case(out.case)  # the network exactly as its (modified) tables give it
-        rebuilt.source, rebuilt.warnings = out.source, out.warnings
-        out = rebuilt
+                _apply(case, net, k, v, mod, i)
+    case.modifications = [*case.modifications, *(f"acopfbench modify: {json.dumps(m)}" for m in mods)]
+    out = from_case(case)  # the network exactly as its (modified) tables give it
+    out.source, out.warnings = net.source, list(net.warnings)
     out.modified_from = net.modified_from or net.name
     out.modifications = [*net.modifications, *mods]
     out.name = f"{net.name}+{label(mods)}"

@@ -18,8 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from acopfbench.grid import matpower as mp
-from acopfbench.core.errors import NetworkError  # noqa: F401  (re-exported)
-from acopfbench.grid.matpower import MatpowerCase, MatpowerParseError, read_case  # noqa: F401  (re-exported)
+from acopfbench.core.errors import NetworkError
+from acopfbench.grid.matpower import MatpowerCase, read_case
 from acopfbench.grid.validation import check_structure, validate_network, where
 
 log = logging.getLogger(__name__)

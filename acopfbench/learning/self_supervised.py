@@ -36,25 +36,10 @@ import numpy as np
 import torch
 
 from acopfbench.learning.models import History, Standardizer, mlp, resolve_device
-from acopfbench.learning.train_config import TrainConfig
+from acopfbench.learning.train_config import LOSSES, SelfSupervisedConfig, TrainConfig  # noqa: F401  (re-exported)
 from acopfbench.core.progress import emit_metrics
 
 log = logging.getLogger(__name__)
-
-LOSSES = ("primal_dual", "penalty")
-
-
-@dataclass
-class SelfSupervisedConfig:
-    """The label-free training's settings beyond the network's (``model`` group)."""
-
-    loss: str = "primal_dual"  # primal_dual | penalty
-    rounds: int = 10  # outer rounds; each trains model.max_epochs // rounds epochs
-    rho: float = 10.0  # initial penalty weight
-    rho_growth: float = 2.0
-    rho_max: float = 1e4
-    tau: float = 0.8  # a round must cut the largest violation below tau x the last one's, else rho grows
-    lr_decay: float = 1.0  # the primal network's learning rate x this after each round (1: constant)
 
 
 def share_dispatch(net) -> np.ndarray:

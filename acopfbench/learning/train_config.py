@@ -1,5 +1,6 @@
 """The networks' architecture and training settings (no torch import: the configuration layer reads
-it to build the ``model`` group's schema)."""
+it to build the ``model`` group's schema), and the label-free training's own
+(:class:`SelfSupervisedConfig`, whose defaults the ``label_free`` method declares as its own)."""
 
 from __future__ import annotations
 
@@ -37,6 +38,23 @@ class TrainConfig:
         cfg = cls(**{k: (tuple(v) if k == "hidden" else v) for k, v in dict(model).items()})
         cfg.seed = int(seed)
         return cfg
+
+
+#: The label-free training's losses (:mod:`acopfbench.learning.self_supervised`).
+LOSSES = ("primal_dual", "penalty")
+
+
+@dataclass
+class SelfSupervisedConfig:
+    """The label-free training's settings beyond the network's (``model`` group)."""
+
+    loss: str = "primal_dual"  # primal_dual | penalty
+    rounds: int = 10  # outer rounds; each trains model.max_epochs // rounds epochs
+    rho: float = 10.0  # initial penalty weight
+    rho_growth: float = 2.0
+    rho_max: float = 1e4
+    tau: float = 0.8  # a round must cut the largest violation below tau x the last one's, else rho grows
+    lr_decay: float = 1.0  # the primal network's learning rate x this after each round (1: constant)
 
 
 def check_train_config(model: Mapping, key: str = "model") -> None:

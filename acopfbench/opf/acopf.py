@@ -25,7 +25,7 @@ multiplier of ``gp`` in $/h per p.u. of load, positive when more load costs more
 The NLP is built once per network (:class:`ACOPF`) and solved per load; one IPOPT solver object
 is created per distinct option set and cached, because CasADi fixes IPOPT's options at creation
 (:class:`acopfbench.opf.nlp.NLPBase`).  The rows are the templates of :mod:`acopfbench.opf.formulation`;
-the starts are built by :mod:`acopfbench.opf.start` (re-exported here).
+the starts are built by :mod:`acopfbench.opf.start` (import them from there).
 """
 
 from __future__ import annotations
@@ -36,15 +36,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from acopfbench.opf.formulation import (angle_difference_limits, angle_difference_rows, bound_free_angles, take, thermal_bounds,
-                          thermal_rows)
-from acopfbench.opf.formulation import largest_violation  # noqa: F401  (re-exported)
+from acopfbench.opf.formulation import (angle_difference_limits, angle_difference_rows, bound_free_angles,
+                                        largest_violation, take, thermal_bounds, thermal_rows)
 from acopfbench.grid.network import Network
-from acopfbench.opf.nlp import IpoptOutcome, NLPBase, PolarNLP  # noqa: F401  (NLPBase re-exported)
-from acopfbench.opf.start import (NEAR_START_OPTIONS, RANDOM_START_SIGMA, START_KINDS, WARM_START_OPTIONS, Start,  # noqa: F401
-                    StartError, default_start, flat_start, make_start, primal_start, random_start,  # noqa: F401
-                    warm_start)  # (re-exported)
-from acopfbench.core.tolerances import FEASIBILITY_TOL  # noqa: F401  (re-exported)
+from acopfbench.opf.nlp import IpoptOutcome, PolarNLP
+from acopfbench.opf.start import Start, make_start
+from acopfbench.core.tolerances import FEASIBILITY_TOL
 
 #: IPOPT options used for every ACOPF solve unless overridden (logged with every result).
 ACOPF_IPOPT_OPTIONS: dict = {
@@ -179,7 +176,7 @@ class ACOPF(PolarNLP):
         if start.lam_g0 is not None:
             args["lam_g0"] = start.lam_g0
         out = self.run(solver, **args)
-        return self._result(out, pd, qd, start, self.merged_options(opts))
+        return self.result(out, pd, qd, start, self.merged_options(opts))
 
     def not_solved(self, pd, qd, status: str, start: str) -> SolveResult:
         """The record of a solve that was not run (``status`` says why): every array NaN, shaped
@@ -189,9 +186,20 @@ class ACOPF(PolarNLP):
         out = IpoptOutcome(status=status, converged=False, x=nan, lam_x=nan.copy(),
                            lam_g=np.full(len(self.lbg), np.nan), f=float("nan"), finite=False,
                            iterations=0, solve_time_s=0.0)
-        return self._result(out, pd, qd, Start(start, nan), {})
+        return self.result(out, pd, qd, Start(start, nan), {})
 
-    def _result(self, out: IpoptOutcome, pd, qd, start, opts) -> SolveResult:
+    def cached_solver(self, key, build):
+        """A solver of a problem derived from this ACOPF (discovery's modified problems), built by
+        ``build()`` once per ACOPF object and ``key``, then kept."""
+        cache = self.__dict__.setdefault("_derived_solvers", {})
+        if key not in cache:
+            cache[key] = build()
+        return cache[key]
+
+    def result(self, out: IpoptOutcome, pd, qd, start, opts) -> SolveResult:
+        """An IPOPT outcome ``out`` at loads (pd, qd) from ``start`` judged as :meth:`solve` judges
+        its own (success: converged, finite, the point feasible; objective and violation evaluated
+        at the returned point): also for outcomes of derived problems and cached records."""
         x, lam_g, lam_x = out.x, out.lam_g, out.lam_x
         va, vm, pg, qg = self.unpack(x)
         nb, nl = self.nb, self.n_lim

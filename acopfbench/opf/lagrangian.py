@@ -22,7 +22,7 @@ angles bounds the angles, so the faithful problem can have minimisers whose angl
 
 **Continuation** (``solve(..., warm=earlier)``): IPOPT warm-started at an earlier successful
 solve's primal-dual point (:data:`CONTINUATION_OPTIONS`); the datasets' continuation solve
-(``data.lagrangian_solve=continuation``, :func:`acopfbench.data.labelling.lagrangian_targets`) starts
+(``data.lagrangian_solve=continuation``, :func:`acopfbench.data.targets.lagrangian_targets`) starts
 every target from the flat-start minimisers of its branch ("anchors") and keeps the lowest L_mu.
 
 **How it is minimised (``split``; default False: the joint solve, with which every committed

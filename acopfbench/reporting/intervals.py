@@ -76,7 +76,7 @@ def _pf_ratio(df):
 
 
 #: Method kind -> metric -> its definition over test loads, as :mod:`acopfbench.bench.metrics` computes
-#: it (``tests/test_seeds.py`` checks each against :func:`acopfbench.bench.metrics.compute`).
+#: it (``tests/test_intervals.py`` checks each against :func:`acopfbench.bench.metrics.compute`).
 STATS: dict[str, dict[str, Stat]] = {
     "acopf": {
         "cost_ratio_mean": Stat(_ratio, "mean", _ok),

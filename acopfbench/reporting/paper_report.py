@@ -26,7 +26,7 @@ import pandas as pd
 
 from acopfbench.reporting.run_reader import latest, open_experiment, point_key, search_runs, sweep_ids
 from acopfbench.grid.cases import ALIASES
-from acopfbench.reporting.paper_figures import TwoBus, fig_2bus, fig_39_time, fig_cost_ratio, instances  # noqa: F401  (re-exported)
+from acopfbench.reporting.paper_figures import fig_2bus, fig_39_time, fig_cost_ratio, instances
 from acopfbench.reporting.intervals import aggregate, check_report_settings, fmt
 
 log = logging.getLogger(__name__)

@@ -76,8 +76,12 @@ NOT_POINT = ("data.cache_dir", "seed", "model.seed")  # model.seed: the run's se
 
 def point_key(params: dict) -> str:
     """A digest of a run's settings without its seed (from its logged params): equal for the seeds
-    of one point run with one configuration, different where a setting or a default changed."""
+    of one point run with one configuration, different where a setting or a default changed.  A
+    ``method.*`` param logged as None counts as not logged: a run's ``method`` group holds its own
+    method's parameters only, where runs before that (issue 28) logged every method's, None where
+    the method had no such setting."""
     import hashlib
     items = sorted((k, str(v)) for k, v in params.items()
-                   if k.startswith(CONFIG_PARAMS) and not k.startswith(NOT_POINT))
+                   if k.startswith(CONFIG_PARAMS) and not k.startswith(NOT_POINT)
+                   and not (k.startswith("method.") and str(v) == "None"))
     return hashlib.sha1(repr(items).encode()).hexdigest()[:16]

@@ -12,9 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from acopfbench import __version__
 from acopfbench.core.threads import THREAD_VARS
-from acopfbench.core.versions import ipopt_version  # noqa: F401  (re-exported)
+from acopfbench.core.versions import __version__, ipopt_version
 
 
 #: A git commit id as a run records it: 7 to 40 hexadecimal digits (an abbreviated or full SHA-1)

@@ -29,7 +29,6 @@ import time
 from pathlib import Path
 
 from acopfbench.core.errors import TrackingStoreError
-from acopfbench.tracking.provenance import environment, git_commit, git_dirty, source_tags, standard_tags  # noqa: F401  (re-exported)
 from acopfbench.tracking.store_check import check_store, sqlite_path
 
 log = logging.getLogger(__name__)

@@ -23,13 +23,14 @@ it is logged with every run (``method.output_map``) and stored with every test i
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
+from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.learning.models import MLPRegressor
 from acopfbench.opf.powerflow import PowerFlow
 from acopfbench.learning.methods.base import InstanceRecord, Method, Prediction, col, loads_matrix
 
@@ -58,15 +59,15 @@ def output_interval(y: np.ndarray, lo: np.ndarray, hi: np.ndarray, output_map: s
 class Baker2020(Method):
     name = "baker2020"
     kind = "power_flow"  # its final step: an AC power flow from the predicted set-points, no ACOPF
+    param_defaults = {"output_map": OUTPUT_MAPS[0]}
+    param_checks = {"output_map": partial(checks.choice, options=OUTPUT_MAPS)}
 
     def __init__(self, params: dict, ctx):
         super().__init__(params, ctx)
-        self.output_map = str(self.params.get("output_map") or OUTPUT_MAPS[0])
-        if self.output_map not in OUTPUT_MAPS:
-            raise ConfigError(f"method.output_map={self.output_map!r}: expected one of {', '.join(OUTPUT_MAPS)} "
-                              "(labels: bounds within the training labels' range; bounds: the paper's map)")
+        self.output_map = str(self.params["output_map"])
 
     def fit(self, train: pd.DataFrame) -> dict:
+        from acopfbench.learning.models import MLPRegressor
         net = self.ctx.net
         x = loads_matrix(train)
         vg = col(train, "vm")[:, net.gen_bus]

@@ -23,6 +23,15 @@ An exception raised in any of them fails the run with a message naming the metho
 ``kind`` says what the final step is and so which metrics describe the method
 (:data:`acopfbench.bench.metrics.KINDS`): ``"acopf"`` (an ACOPF solve, the default) or
 ``"power_flow"`` (predicted set-points recovered by an AC power flow).
+
+A method declares its parameters on its class, built in or plugin alike: ``param_defaults`` (each
+parameter and its default) and ``param_checks`` (a parameter -> a check of its value, from
+:mod:`acopfbench.core.checks`); its config ``conf/method/<name>.yaml`` lists the same keys with the
+same defaults (``tests/test_method_registry.py`` holds them equal for every built-in method).  A built-in
+method's parameters are keys of its ``method`` group (``method.variant=box``), a plugin's go under
+``method.params``; the class checks both (:meth:`Method.check_params`), before any dataset is built.
+What the method needs of the dataset beyond the labels (the Lagrangian targets of a variant) it says
+in :meth:`Method.dataset_needs`.
 """
 
 from __future__ import annotations
@@ -34,8 +43,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from acopfbench.learning.method_params import check_params
-from acopfbench.opf.acopf import ACOPF, SolveResult, Start, StartError, default_start, flat_start, primal_start, random_start
+from acopfbench.core.checks import nearest_hint
+from acopfbench.core.errors import ConfigError
+from acopfbench.opf.acopf import ACOPF, SolveResult
+from acopfbench.opf.start import Start, StartError, default_start, flat_start, primal_start, random_start
 from acopfbench.opf.start import BASELINE_KINDS
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.grid.network import Network
@@ -145,6 +156,11 @@ def baseline_start(nlp, name: str, run_seed: int, sample: int) -> Start:
     raise ValueError(f"unknown paired baseline {name!r}; expected one of {', '.join(BASELINE_KINDS)}")
 
 
+#: The keys of a method group that are no parameter of the method: its name, the harness's time
+#: limit on it and the mapping of a plugin's parameters.
+NOT_PARAMS = ("name", "timeout_s", "params")
+
+
 class Method:
     """Interface: ``fit(train)``, ``predict(test)``, then ``solve_instance`` per test load (see the
     module's docstring for the contract)."""
@@ -152,17 +168,57 @@ class Method:
     name = "method"
     kind = "acopf"  # the final step: which metrics describe the method (acopfbench.bench.metrics.KINDS)
     oracle = False  # True: reads the test labels and may solve test loads in predict (a bound, not a method)
-    param_defaults: dict | None = None  # a plugin's parameters (method.params) and their defaults; None: unchecked
+    # the method's parameters and their defaults (a built-in's: keys of its method group; a plugin's:
+    # method.params); None: undeclared, unchecked (a plugin's choice; every built-in declares them)
+    param_defaults: dict | None = None
+    param_checks: dict = {}  # parameter -> check(key, value) -> None (acopfbench.core.checks), where it has one
     curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
 
     @classmethod
-    def check_params(cls, params: Mapping, key: str = "method") -> None:
-        """Refuse a ``method.*`` setting this method does not read, or a bad value
-        (:data:`acopfbench.learning.method_params.PARAMS`, the one list of each method's settings)."""
-        check_params(cls.name, params, key)
+    def given_params(cls, group: Mapping) -> dict:
+        """The parameters set in the method group ``group`` (its keys but ``name``, ``timeout_s``
+        and ``params``, then those of ``params``), by the dotted key they were given under."""
+        own = {f"params.{k}": v for k, v in dict(group.get("params") or {}).items()}
+        return {**{k: v for k, v in group.items() if k not in NOT_PARAMS}, **own}
+
+    @classmethod
+    def resolve_params(cls, group: Mapping) -> dict:
+        """The parameters the method is built with: ``param_defaults`` where declared, then the
+        parameters set in the method group ``group`` (None kept: a parameter set to null)."""
+        given = {k.rpartition(".")[2]: v for k, v in cls.given_params(group).items()}
+        return {**(cls.param_defaults or {}), **given}
+
+    @classmethod
+    def check_params(cls, group: Mapping, key: str = "method") -> None:
+        """Refuse, before any work, a parameter this method does not declare (where it declares
+        ``param_defaults``) or a value its ``param_checks`` refuse: a :class:`ConfigError` naming the
+        key (``method.variant``, ``method.params.k``)."""
+        known = cls.param_defaults
+        for k, v in cls.given_params(group).items():
+            p = k.rpartition(".")[2]
+            if known is not None and p not in known:
+                raise ConfigError(f"{key}.{k}={v!r}: not a setting of method={group.get('name', cls.name)} "
+                                  f"(its settings: {', '.join(sorted(known)) or 'none'}){nearest_hint(p, known)}")
+            cls.check_value(f"{key}.{k}", p, v)
+
+    @classmethod
+    def check_value(cls, key: str, param: str, value) -> None:
+        """The check of parameter ``param`` (:attr:`param_checks`), where it has one."""
+        check = cls.param_checks.get(param)
+        if check is not None:
+            check(key, value)
+
+    @classmethod
+    def dataset_needs(cls, params: Mapping) -> dict:
+        """What the dataset must hold for this method with parameters ``params`` (resolved, as it is
+        built with): ``{"lagrangian_variants": [...]}`` for the partial-Lagrangian targets of those
+        variants, computed with the labels; nothing (``{}``) by default."""
+        return {}
 
     def __init__(self, params: dict, ctx: Context):
-        self.params = dict(params or {})
+        self.params = {**(type(self).param_defaults or {}), **dict(params or {})}
+        for k, v in self.params.items():
+            type(self).check_value(f"method.{k}", k, v)
         self.ctx = ctx
         self.training_info: dict = {}
         self.models: dict = {}

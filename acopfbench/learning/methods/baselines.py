@@ -4,20 +4,23 @@ iterative method of Zhang and Zhang (no learning)."""
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
-from acopfbench.opf.acopf import default_start, flat_start, primal_start, warm_start
-from acopfbench.learning.models import MLPRegressor
+from acopfbench.core import checks
+from acopfbench.opf.start import default_start, flat_start, primal_start, warm_start
 from acopfbench.core.tolerances import IMPROVEMENT_RTOL
 from acopfbench.learning.methods.base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
+from acopfbench.learning.methods.lagrangian import check_variant
 
 
 class _LoadIndependentStart(Method):
     """A start that is the same for every test load: ``build(acopf)`` once per test set."""
 
     build = None  # staticmethod(acopf) -> Start
+    param_defaults: dict = {}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
@@ -26,7 +29,7 @@ class _LoadIndependentStart(Method):
 
 
 class FlatStart(_LoadIndependentStart):
-    """MATPOWER-style flat start (:func:`acopfbench.opf.acopf.flat_start`)."""
+    """MATPOWER-style flat start (:func:`acopfbench.opf.start.flat_start`)."""
 
     name = "flat"
     build = staticmethod(flat_start)
@@ -34,17 +37,18 @@ class FlatStart(_LoadIndependentStart):
 
 class DefaultStart(_LoadIndependentStart):
     """IPOPT's own default start, every variable at its bounds' midpoint
-    (:func:`acopfbench.opf.acopf.default_start`)."""
+    (:func:`acopfbench.opf.start.default_start`)."""
 
     name = "default"
     build = staticmethod(default_start)
 
 
 class RandomStart(Method):
-    """Random Gaussian start, the paper's 39-bus comparison (:func:`acopfbench.opf.acopf.random_start`),
+    """Random Gaussian start, the paper's 39-bus comparison (:func:`acopfbench.opf.start.random_start`),
     seeded per test load as the paired baseline (:func:`acopfbench.learning.methods.base.paired_random_start`)."""
 
     name = "random"
+    param_defaults: dict = {}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
@@ -56,8 +60,10 @@ class RegressionStart(Method):
     """The paper's "direct regression": an MLP (ReLU) from the load to the labelled (vm, va)."""
 
     name = "regression"
+    param_defaults: dict = {}
 
     def fit(self, train: pd.DataFrame) -> dict:
+        from acopfbench.learning.models import MLPRegressor
         x = loads_matrix(train)
         y = np.hstack([col(train, "vm"), col(train, "va")])
         nn = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn")
@@ -88,9 +94,11 @@ class OracleStart(Method):
 
     name = "oracle"
     oracle = True  # reads the test labels and re-solves each test load in predict
+    param_defaults = {"dual": True}
+    param_checks = {"dual": checks.boolean}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
-        from acopfbench.opf.acopf import NEAR_START_OPTIONS
+        from acopfbench.opf.start import NEAR_START_OPTIONS
         nlp = self.ctx.acopf
         starts = []
         for r in test.itertuples():
@@ -98,7 +106,7 @@ class OracleStart(Method):
             exact = nlp.solve(r.pd, r.qd, start=st, options=self.ctx.ipopt_options)
             if not exact.success:
                 starts.append(None)
-            elif self.params.get("dual", True):
+            elif self.params["dual"]:
                 starts.append(warm_start(exact, kind="oracle"))
             else:
                 starts.append(primal_start(nlp, exact.vm, exact.va, exact.pg, exact.qg, kind="oracle_primal",
@@ -113,20 +121,23 @@ class IterativeMethod(Method):
     Its time and iterations are the sums over all solves (ACOPF and Lagrangian)."""
 
     name = "iterative"
+    param_defaults = {"variant": "faithful", "max_rounds": 10, "rtol": IMPROVEMENT_RTOL}
+    param_checks = {"variant": check_variant, "max_rounds": partial(checks.integer, lo=1),
+                    "rtol": partial(checks.number, lo=0, lo_open=True)}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         return Prediction(starts=[None] * len(test), inference_time_s=0.0)
 
     def solve_instance(self, i: int, row, pred: Prediction) -> InstanceRecord:
         nlp = self.ctx.acopf
-        lag = self.ctx.lagrangian(self.params.get("variant", "faithful"))
+        lag = self.ctx.lagrangian(self.params["variant"])
         opts = self.ctx.ipopt_options
-        rtol = float(self.params.get("rtol", IMPROVEMENT_RTOL))
+        rtol = float(self.params["rtol"])
         best = nlp.solve(row.pd, row.qd, start="flat", options=opts)
         t, it, rounds = best.solve_time_s, best.iterations, 0
         if not best.success:
             return self._record(best, t, it, 0)
-        for rounds in range(1, int(self.params.get("max_rounds", 10)) + 1):
+        for rounds in range(1, int(self.params["max_rounds"]) + 1):
             lr = lag.solve(best.lam_p, best.lam_q, row.pd, row.qd)
             t += lr.solve_time_s
             it += lr.iterations

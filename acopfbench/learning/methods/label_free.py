@@ -6,7 +6,8 @@ of Park and Van Hentenryck, AAAI 2023; :mod:`acopfbench.learning.self_supervised
 primal point ``(va, vm, pg, qg)`` (``vm``, ``pg``, ``qg`` within their bounds by construction),
 which IPOPT solves the ACOPF from with the harness's options, as every other start.  Parameters
 (``conf/method/label_free.yaml``): ``loss`` (``primal_dual`` | ``penalty``), ``rounds``, ``rho``,
-``rho_growth``, ``epochs`` and ``batch_size`` (where null, the ``model`` group's ``max_epochs`` and
+``rho_growth`` (their defaults: :class:`~acopfbench.learning.train_config.SelfSupervisedConfig`'s),
+``epochs`` (200) and ``batch_size`` (64; where null, the ``model`` group's ``max_epochs`` and
 ``batch_size``; the epochs are split over the rounds); the network's shape and optimiser are the
 ``model`` group's.
 """
@@ -15,32 +16,39 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
-from acopfbench.opf.acopf import Start
+from acopfbench.core import checks
+from acopfbench.opf.start import Start
 from acopfbench.learning.methods.base import Method, Prediction, loads_matrix
-from acopfbench.learning.self_supervised import SelfSupervisedConfig, SelfSupervisedOPF
+from acopfbench.learning.train_config import LOSSES, SelfSupervisedConfig
+
+#: The parameters that are the label-free training's settings (:class:`SelfSupervisedConfig`).
+TRAINING = ("loss", "rounds", "rho", "rho_growth")
 
 
 class LabelFree(Method):
     name = "label_free"
+    param_defaults = {**{k: getattr(SelfSupervisedConfig, k) for k in TRAINING}, "epochs": 200, "batch_size": 64}
+    param_checks = {"loss": partial(checks.choice, options=LOSSES), "rounds": partial(checks.integer, lo=1),
+                    "rho": partial(checks.number, lo=0, lo_open=True), "rho_growth": partial(checks.number, lo=1),
+                    "epochs": partial(checks.integer, lo=1, none_ok=True),
+                    "batch_size": partial(checks.integer, lo=1, none_ok=True)}
 
     def settings(self) -> SelfSupervisedConfig:
-        s = SelfSupervisedConfig()
-        for k in ("loss", "rounds", "rho", "rho_growth"):
-            if self.params.get(k) is not None:
-                setattr(s, k, type(getattr(s, k))(self.params[k]))
-        return s
+        return SelfSupervisedConfig(**{k: type(getattr(SelfSupervisedConfig, k))(self.params[k]) for k in TRAINING})
 
     def train_config(self):
-        """The ``model`` group's settings, ``epochs`` and ``batch_size`` replaced where given."""
+        """The ``model`` group's settings, ``epochs`` and ``batch_size`` replaced where not null."""
         over = {f: int(self.params[k]) for k, f in (("epochs", "max_epochs"), ("batch_size", "batch_size"))
                 if self.params.get(k) is not None}
         return dataclasses.replace(self.ctx.train, **over)
 
     def fit(self, train: pd.DataFrame) -> dict:
+        from acopfbench.learning.self_supervised import SelfSupervisedOPF
         loads = loads_matrix(train[["pd", "qd"]])  # the loads only: no label column is read
         model = SelfSupervisedOPF(self.ctx.acopf, self.train_config(), self.settings(), name=self.curve_prefix + "primal")
         r = model.fit(loads)

@@ -4,25 +4,38 @@ NN1 maps the load (pd, qd) to the power-balance multipliers (lam_p, lam_q) of th
 NN2 maps (pd, qd, lam_p, lam_q) to the minimiser (vm, va) of the partial Lagrangian (eq. 2) at the
 label's multipliers (variant ``variant`` of :data:`acopfbench.opf.lagrangian.VARIANTS`).  At test time
 NN2 is fed NN1's prediction; pg and qg are completed from the power-flow equations and IPOPT solves
-the full ACOPF from that point with the harness's options.
+the full ACOPF from that point with the harness's options.  Parameter: ``variant``; the dataset
+computes that variant's targets with the labels (:meth:`LagrangianMethod.dataset_needs`).
 """
 
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
-from acopfbench.learning.models import MLPRegressor
+from acopfbench.core import checks
 from acopfbench.learning.methods.base import Method, Prediction, col, loads_matrix
+from acopfbench.opf.lagrangian import VARIANTS
+
+#: The check of a ``variant`` parameter: one of the partial Lagrangian's variants.
+check_variant = partial(checks.choice, options=tuple(VARIANTS))
 
 
 class LagrangianMethod(Method):
     name = "lagrangian"
+    param_defaults = {"variant": "faithful"}
+    param_checks = {"variant": check_variant}
+
+    @classmethod
+    def dataset_needs(cls, params) -> dict:
+        return {"lagrangian_variants": [params["variant"]]}
 
     def fit(self, train: pd.DataFrame) -> dict:
-        v = self.params.get("variant", "faithful")
+        from acopfbench.learning.models import MLPRegressor
+        v = self.params["variant"]
         key = f"lag_{v}_vm"
         if key not in train:
             raise ValueError(f"the dataset has no Lagrangian targets for variant {v!r}; add it to "

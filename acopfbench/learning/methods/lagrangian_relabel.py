@@ -5,31 +5,45 @@ on the training loads, relabel each with the solution IPOPT reaches from the Alg
 (when it converges), then train one MLP from the load to the full primal point (va, vm, pg, qg)
 and, with ``dual: true``, to the multipliers (lam_g, lam_x) too.  Its prediction warm-starts
 IPOPT with options that honour a start close to the optimum: ``start_options: near``
-(:data:`acopfbench.opf.acopf.NEAR_START_OPTIONS`, small ``mu_init``, ``bound_push``, ``bound_frac``)
-for a primal start, the warm-start options (:data:`acopfbench.opf.acopf.WARM_START_OPTIONS`) when
-duals are passed; ``start_options: default`` uses the harness's options unchanged.
+(:data:`acopfbench.opf.start.NEAR_START_OPTIONS`, small ``mu_init``, ``bound_push``, ``bound_frac``)
+for a primal start, the warm-start options (:data:`acopfbench.opf.start.WARM_START_OPTIONS`) when
+duals are passed; ``start_options: default`` uses the harness's options unchanged.  Parameters:
+``variant`` (Algorithm 1's, whose targets the dataset computes), ``dual``, ``start_options``.
 """
 
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
+from acopfbench.core import checks
 from acopfbench.core.errors import DatasetError
-from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
-from acopfbench.learning.models import MLPRegressor
+from acopfbench.opf.start import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.core.progress import Progress
 from acopfbench.core.tolerances import IMPROVEMENT_RTOL
 from acopfbench.learning.methods.base import Method, Prediction, loads_matrix
-from acopfbench.learning.methods.lagrangian import LagrangianMethod
+from acopfbench.learning.methods.lagrangian import LagrangianMethod, check_variant
+
+#: ``start_options``: the options of the predicted start (near or warm: the near-optimum or the
+#: warm-start options, by ``dual``; default: the harness's alone).
+START_OPTIONS = ("near", "warm", "default")
 
 
 class LagrangianRelabel(Method):
     name = "lagrangian_relabel"
+    param_defaults = {"variant": "faithful", "dual": False, "start_options": "near"}
+    param_checks = {"variant": check_variant, "dual": checks.boolean,
+                    "start_options": partial(checks.choice, options=START_OPTIONS)}
+
+    @classmethod
+    def dataset_needs(cls, params) -> dict:
+        return LagrangianMethod.dataset_needs(params)  # Algorithm 1's targets, of its variant
 
     def fit(self, train: pd.DataFrame) -> dict:
+        from acopfbench.learning.models import MLPRegressor
         nlp = self.ctx.acopf
         alg1 = LagrangianMethod(self.params, self.ctx)
         alg1.curve_prefix = "alg1_"
@@ -53,7 +67,7 @@ class LagrangianRelabel(Method):
         _require_relabelled(len(keep), len(train), sum(st is None for st in pred.starts), failed)
         keep = np.array(keep, dtype=int)
         x = loads_matrix(train)[keep]
-        self.dual = bool(self.params.get("dual", False))
+        self.dual = bool(self.params["dual"])
         y = np.array(xs)
         if self.dual:
             y = np.hstack([y, np.array(lgs), np.array(lxs)])
@@ -77,7 +91,7 @@ class LagrangianRelabel(Method):
         t0 = time.perf_counter()
         y = self.models["nn"].predict(x)
         t_inf = time.perf_counter() - t0
-        preset = self.params.get("start_options", "near")
+        preset = self.params["start_options"]
         starts = []
         for row in y:
             if not np.all(np.isfinite(row)):

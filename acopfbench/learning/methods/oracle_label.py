@@ -4,15 +4,16 @@ The same speed limit as ``oracle`` (:class:`acopfbench.learning.methods.baseline
 re-solve of every test load: the labels keep the full primal point and both multiplier vectors
 (:mod:`acopfbench.data.state`), solved to IPOPT's tolerance at this very load, so they are the exact
 point.  ``dual: true`` (default): primal-dual start with the warm-start options
-(:data:`acopfbench.opf.acopf.WARM_START_OPTIONS`); ``dual: false``: the primal point with the
-near-optimum options (:data:`acopfbench.opf.acopf.NEAR_START_OPTIONS`).  Not timed (an oracle is free).
+(:data:`acopfbench.opf.start.WARM_START_OPTIONS`); ``dual: false``: the primal point with the
+near-optimum options (:data:`acopfbench.opf.start.NEAR_START_OPTIONS`).  Not timed (an oracle is free).
 """
 
 from __future__ import annotations
 
 import pandas as pd
 
-from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
+from acopfbench.core import checks
+from acopfbench.opf.start import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.data.state import stack_state
 from acopfbench.learning.methods.base import Method, Prediction
 
@@ -20,12 +21,14 @@ from acopfbench.learning.methods.base import Method, Prediction
 class LabelOracle(Method):
     name = "oracle_label"
     oracle = True  # reads the test labels
+    param_defaults = {"dual": True}
+    param_checks = {"dual": checks.boolean}
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         nlp = self.ctx.acopf
         nx, ng = nlp.nx, nlp.ng_constraints
         y = stack_state(test, nx, ng, "test set")
-        dual = bool(self.params.get("dual", True))
+        dual = bool(self.params["dual"])
         starts = []
         for row in y:
             if dual:

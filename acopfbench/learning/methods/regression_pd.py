@@ -15,20 +15,20 @@ model is both more accurate and cheaper than an MLP.
 
 ``start_options`` names the IPOPT options of the start (:data:`START_PRESETS`): ``tuned`` (the
 default, measured in ``benchmarks/bench_scale.py``), ``warm`` (the suite's
-:data:`~acopfbench.opf.acopf.WARM_START_OPTIONS`), ``near`` (primal only) or ``default`` (none).
+:data:`~acopfbench.opf.start.WARM_START_OPTIONS`), ``near`` (primal only) or ``default`` (none).
 """
 
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
-from acopfbench.opf.acopf import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
+from acopfbench.core import checks
+from acopfbench.opf.start import NEAR_START_OPTIONS, WARM_START_OPTIONS, Start
 from acopfbench.data.state import stack_state
-from acopfbench.core.errors import ConfigError
-from acopfbench.learning.models import MLPRegressor
 from acopfbench.learning.methods.base import Method, Prediction, loads_matrix
 
 #: Relative ridge penalties tried on the validation split (times the largest squared singular value).
@@ -44,6 +44,9 @@ START_PRESETS: dict[str, dict] = {
     "near": dict(NEAR_START_OPTIONS),
     "default": {},
 }
+
+#: ``regressor``: PCA + ridge, or the suite's MLP.
+REGRESSORS = ("ridge", "mlp")
 
 
 class RidgePCA:
@@ -95,15 +98,14 @@ class RegressionPD(Method):
     """Load -> full primal point and multipliers (see the module's docstring)."""
 
     name = "regression_pd"
+    param_defaults = {"dual": True, "regressor": "ridge", "alpha": None, "n_components": None, "start_options": "tuned"}
+    param_checks = {"dual": checks.boolean, "regressor": partial(checks.choice, options=REGRESSORS),
+                    "alpha": partial(checks.number, lo=0, lo_open=True, none_ok=True),
+                    "n_components": partial(checks.integer, lo=1, none_ok=True),
+                    "start_options": partial(checks.choice, options=tuple(START_PRESETS))}
 
     def _settings(self) -> tuple[str, bool, str]:
-        reg = self.params.get("regressor", "ridge")
-        if reg not in ("ridge", "mlp"):
-            raise ConfigError(f"method.regressor={reg!r}: expected 'ridge' or 'mlp'")
-        preset = self.params.get("start_options", "tuned")
-        if preset not in START_PRESETS:
-            raise ConfigError(f"method.start_options={preset!r}: expected one of {', '.join(START_PRESETS)}")
-        return reg, bool(self.params.get("dual", True)), preset
+        return self.params["regressor"], bool(self.params["dual"]), self.params["start_options"]
 
     def fit(self, train: pd.DataFrame) -> dict:
         reg, self.dual, _ = self._settings()
@@ -114,9 +116,10 @@ class RegressionPD(Method):
             y = y[:, :nlp.nx]
         info: dict = {"n_train": int(len(x)), "n_outputs": int(y.shape[1])}
         if reg == "ridge":
-            model = RidgePCA(self.params.get("alpha"), self.params.get("n_components"), seed=self.ctx.seed).fit(x, y)
+            model = RidgePCA(self.params["alpha"], self.params["n_components"], seed=self.ctx.seed).fit(x, y)
             info.update(alpha=model.alpha_used, n_inputs_varying=int(len(model.cols)))
         else:
+            from acopfbench.learning.models import MLPRegressor
             model = MLPRegressor(self.ctx.train, name=self.curve_prefix + "nn")
             h = model.fit(x, y)
             info.update(val_loss=h.best_val_loss, curves={"nn": h})

@@ -77,7 +77,7 @@ def test_baker2020_selected_with_overrides():
     cfg = compose_cfg(["method=baker2020", "local_frac=0.75", "seed=3", "data.n_samples=40",
                        "tracking.enabled=false"])
     assert cfg.method.name == "baker2020"
-    assert cfg.method.variant is None  # the lagrangian file's variant does not leak in
+    assert "variant" not in cfg.method  # the lagrangian file's variant does not leak in
     assert (cfg.local_frac, cfg.seed, cfg.data.n_samples, cfg.tracking.enabled) == (0.75, 3, 40, False)
 
 
@@ -148,7 +148,7 @@ def test_paper_experiment_grid_points():
     cfg = compose_cfg(["experiment=paper", "grid_point=15"])
     _apply_grid_point(cfg)
     assert (cfg.case, cfg.method.name, cfg.local_frac) == ("118", "baker2020", 1.0)
-    assert cfg.method.variant is None
+    assert "variant" not in cfg.method
     with pytest.raises(ValueError, match="outside the grid"):
         _apply_grid_point(compose_cfg(["experiment=paper", "grid_point=20"]))
 

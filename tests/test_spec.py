@@ -12,8 +12,9 @@ import json
 import pytest
 
 from acopfbench.grid.cases import load_case
-from acopfbench.data.spec import RELAXATION_VERSION, DatasetSpec
-from acopfbench.discovery.search import DiscoverySettings
+from acopfbench.data.spec import DatasetSpec
+from acopfbench.certify.relaxation import RELAXATION_VERSION
+from acopfbench.discovery.settings import DiscoverySettings
 from acopfbench.core.errors import ConfigError
 
 
@@ -64,7 +65,7 @@ def test_paper_experiment_keeps_the_base_search_and_its_keys():
     """``experiment=paper`` pins the base search, so its runs find the datasets (keys) its committed
     reports were made on; a plain run gets the escalated default.  Keys as a run resolves its spec."""
     from acopfbench.bench.run_data import dataset_spec
-    from tests.test_config import compose_cfg
+    from tests.test_schema import compose_cfg
     paper = compose_cfg(["experiment=paper", "case=22", "method=lagrangian", "local_frac=0.0"])
     plain = compose_cfg(["case=22"])
     assert paper.data.discovery.escalate_below < 0 <= plain.data.discovery.escalate_below

@@ -77,8 +77,8 @@ def test_every_paper_job_saves_the_settings_it_runs(tmp_path):
         assert isinstance(cfg.case, str) and isinstance(cfg.local_frac, float)
         assert cfg.get("grid_point") is None
         # the method group switched, not only its name
-        assert cfg.method.variant == ("faithful" if cfg.method.name in ("lagrangian", "lagrangian_relabel")
-                                      else None)
+        assert cfg.method.get("variant") == ("faithful" if cfg.method.name in ("lagrangian", "lagrangian_relabel")
+                                             else None)
         # and the paper's per-case size applies (data.n_samples null: case_defaults)
         assert cfg.data.n_samples is None
     assert ran == PAPER_GRID

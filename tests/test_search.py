@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from acopfbench.grid.cases import load_case
-from acopfbench.discovery.search import adjacency, discover, fundamental_cycles, winding_angles
+from acopfbench.discovery.search import discover
+from acopfbench.discovery.cycles import adjacency, fundamental_cycles, winding_angles
 
 # Certified / archived optima, $/h (KNOWN_OPTIMA.md, as in test_acopf.py).
 CASE22_GLOBAL, CASE22_LOOPFLOW = 4538.80093, 5929.14142
