@@ -188,3 +188,24 @@ def test_cli_bad_override_exits_before_any_solve(tmp_path, override, words):
     assert not (tmp_path / "datasets").exists()
     assert not (tmp_path / "mlflow.db").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_the_wide_experiment_composes_its_points():
+    """``experiment=wide`` (issue 29): glocal by default, every method of the suite, local_frac 0,
+    0.5 and 1 where a strictly local optimum exists; its profile points select the profile sampler at
+    the network's loadability, its 1354-bus points the flat-start discovery."""
+    from acopfbench.tracking.grid_sweeper import point_overrides
+    cfg = compose_cfg(["experiment=wide"])
+    assert cfg.data.sampler.name == "glocal" and cfg.data.sampler.l == 0.8 and cfg.data.sampler.u == 1.2
+    grid = OmegaConf.to_container(cfg.grid, resolve=False)
+    methods = {p["method"] for p in grid}
+    assert {"flat", "default", "oracle", "nearest_neighbour", "label_free", "regression", "baker2020",
+            "lagrangian", "lagrangian_relabel"} <= methods
+    assert {p["local_frac"] for p in grid if p["case"] == "39"} == {0.0}
+    prof = next(p for p in grid if p.get("data/sampler") == "profile")
+    big = next(p for p in grid if "1354" in p["case"])
+    for p in (grid[0], prof, big):
+        c = compose_cfg(["experiment=wide"] + point_overrides(p))
+        assert c.method.name == p["method"]
+    assert compose_cfg(["experiment=wide"] + point_overrides(prof)).data.sampler.u == "max_feasible"
+    assert compose_cfg(["experiment=wide"] + point_overrides(big)).data.discovery.n_gaussian == 0

@@ -1,0 +1,2 @@
+name: nearest_neighbour
+dual: true   # false: the nearest label's primal point only (near-optimum options)
