@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hydra import compose, initialize_config_dir
 
 from acopfbench.app.schema import register
@@ -28,6 +29,7 @@ def test_nearest_rows_is_the_brute_force_argmin():
     np.testing.assert_array_equal(nearest_rows(a, a[[5, 9, 200]]), [5, 9, 200])  # a training load finds itself
 
 
+@pytest.mark.slow  # a 60-load 22-bus dataset and run: about 20 s
 def test_it_runs_and_starts_at_a_training_label(tmp_path_factory):
     """On the 22-bus loop with global labels the nearest label is a near-optimal state: every test
     load converges to the global optimum, in fewer IPOPT iterations than the flat start."""

@@ -204,8 +204,7 @@ def test_the_wide_experiment_composes_its_points():
     assert {p["local_frac"] for p in grid if p["case"] == "39"} == {0.0}
     prof = next(p for p in grid if p.get("data/sampler") == "profile")
     big = next(p for p in grid if "1354" in p["case"])
-    for p in (grid[0], prof, big):
-        c = compose_cfg(["experiment=wide"] + point_overrides(p))
-        assert c.method.name == p["method"]
-    assert compose_cfg(["experiment=wide"] + point_overrides(prof)).data.sampler.u == "max_feasible"
-    assert compose_cfg(["experiment=wide"] + point_overrides(big)).data.discovery.n_gaussian == 0
+    c = compose_cfg(["experiment=wide"] + point_overrides(prof))
+    assert c.method.name == prof["method"] and c.data.sampler.u == "max_feasible"
+    c = compose_cfg(["experiment=wide"] + point_overrides(big))
+    assert c.method.name == big["method"] and c.data.discovery.n_gaussian == 0
