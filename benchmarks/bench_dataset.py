@@ -130,6 +130,10 @@ def main() -> int:
                     help="data.lagrangian_variants as YAML, e.g. '[]' (none; default: DataConfig's)")
     ap.add_argument("--shard-size", type=int, default=None,
                     help="data.shard_size (default 100): smaller shards lose less to an interruption (--keep resumes)")
+    ap.add_argument("--backend", default="loky", choices=("loky", "dask"),
+                    help="parallel.backend: loky's local processes or a Dask cluster (a local one of --jobs "
+                         "worker processes unless --scheduler-address names one)")
+    ap.add_argument("--scheduler-address", default=None, help="parallel.scheduler_address, e.g. tcp://host:8786")
     ap.add_argument("--probe", action="store_true", help="print the table only, append nothing to RESULTS_dataset.md")
     args = ap.parse_args()
     rows = []
@@ -165,7 +169,8 @@ def main() -> int:
         mon = PeakRSS()
         mon.start()
         t0 = time.perf_counter()
-        ds = build_dataset(spec, cache_dir=cache, n_jobs=args.jobs, progress=sys.stderr.isatty())
+        ds = build_dataset(spec, cache_dir=cache, n_jobs=args.jobs, progress=sys.stderr.isatty(),
+                           backend=args.backend, scheduler_address=args.scheduler_address)
         wall = time.perf_counter() - t0
         mon.stop = True
         mon.join()
@@ -184,7 +189,8 @@ def main() -> int:
                      "case": net.name, "loads": n, "branches": s["n_branches"], "wall_s": wall,
                      "loads_per_s": n / wall, "peak_rss_mb": mon.peak / 2**20,
                      "all_branches": s["samples_with_all_branches"], "certified": s.get("certified_share"),
-                     "variants": ",".join(spec.lagrangian_variants) + f" ({spec.lagrangian_solve})",
+                     "variants": (",".join(spec.lagrangian_variants) + f" ({spec.lagrangian_solve})"
+                                  if spec.lagrangian_variants else "none"),
                      "disc_s": float(disc.get("time_s", float("nan"))), "disc_starts": disc.get("starts"),
                      "disc_rounds": disc.get("rounds"), "load_before": load_before,
                      "sampler": spec.load_sampler.name, "random_starts": spec.random_starts,
@@ -207,14 +213,14 @@ def main() -> int:
                      f"{r['peak_rss_mb']:.0f} | {r['cpu_s']:.0f} | {r['all_branches']} | {r['cert']} | "
                      f"{r['certified'] if r['certified'] is not None else float('nan'):.3f} | "
                      f"{r['gap_max']:.2e} | {r['variants']} | {r['acopf_cpu_s']:.0f} / {r['cert_cpu_s']:.0f} / "
-                     f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} | "
+                     f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} | ".replace("| nan |", "| - |")
                      f"{r['disc_s']:.0f}, {r['disc_starts']}, {r['disc_rounds']} | {r['wall_s'] - r['disc_s']:.0f} | "
                      f"{r['load_before']:.1f} | {r['sampler']} ({r['random_starts']}) | {r['multi_share']:.3f} | "
                      f"{r['infeasible_share']:.3f} / {r['failed_share']:.3f} |"
                      for r in rows)
     meta = (f"Machine: {os.cpu_count()} cores ({cpu_model()}), {psutil.virtual_memory().total / 2**30:.0f} GiB; "
             f"{time.strftime('%Y-%m-%d')}; `OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_dataset.py "
-            f"{' '.join(sys.argv[1:])}`, {args.jobs} worker processes; 1-minute load average at the end "
+            f"{' '.join(sys.argv[1:])}`, {args.jobs} worker processes ({args.backend}); 1-minute load average at the end "
             f"{os.getloadavg()[0]:.1f} (the machine is shared: wall times under load).")
     text = f"\n{meta}\n\n{head}\n{body}\n"
     print(text)

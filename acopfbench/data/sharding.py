@@ -93,7 +93,9 @@ def label_shards(spec, branches, todo, root, n_jobs, backend, scheduler_address,
     if backend == "dask":
         from dask.distributed import Client
         from acopfbench.data.dask_plugin import OneThreadPerWorker
-        client = Client(scheduler_address) if scheduler_address else Client(processes=True)
+        # no address: a local cluster, n_jobs worker processes of one thread (-1: Dask's choice)
+        local = {"n_workers": n_jobs, "threads_per_worker": 1} if n_jobs > 0 else {}
+        client = Client(scheduler_address) if scheduler_address else Client(processes=True, **local)
         client.register_plugin(OneThreadPerWorker())  # workers of a cluster do not inherit this environment
         cfg = {"backend": "dask", "n_jobs": n_jobs}
     store = DatasetStore(Path(root))

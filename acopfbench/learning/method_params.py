@@ -14,8 +14,7 @@ from functools import partial
 
 from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
-from acopfbench.learning.methods.registry import (UnknownMethodError, builtin_or_plugin,  # noqa: F401  (re-exported)
-                                                  known_methods, unknown_method_message)
+from acopfbench.learning.methods.registry import builtin_or_plugin
 
 #: Settings every method's group may carry: a plugin's own parameters (checked by its class) and
 #: the harness's time limit on fit and predict (:data:`COMMON_CHECKS`).

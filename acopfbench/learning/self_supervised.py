@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from acopfbench.learning.models import History, Standardizer, mlp, resolve_device
-from acopfbench.learning.train_config import LOSSES, SelfSupervisedConfig, TrainConfig  # noqa: F401  (re-exported)
+from acopfbench.learning.train_config import LOSSES, SelfSupervisedConfig, TrainConfig
 from acopfbench.core.progress import emit_metrics
 
 log = logging.getLogger(__name__)
