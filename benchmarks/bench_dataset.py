@@ -209,11 +209,15 @@ def main() -> int:
             "discovery: wall s, starts, rounds | after discovery: wall s | load avg before | sampler (random starts) | "
             "share with 2+ optima | share infeasible / failed |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+    def iters(v):
+        return "-" if v != v else f"{v:.0f}"  # no Lagrangian targets: no median
+
     body = "\n".join(f"| {r['case']} | {r['loads']} | {r['branches']} | {r['wall_s']:.0f} | {r['loads_per_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['cpu_s']:.0f} | {r['all_branches']} | {r['cert']} | "
                      f"{r['certified'] if r['certified'] is not None else float('nan'):.3f} | "
                      f"{r['gap_max']:.2e} | {r['variants']} | {r['acopf_cpu_s']:.0f} / {r['cert_cpu_s']:.0f} / "
-                     f"{r['lag_cpu_s']:.0f} | {r['lag_iters_median']:.0f} | ".replace("| nan |", "| - |")
+                     f"{r['lag_cpu_s']:.0f} | {iters(r['lag_iters_median'])} | "
                      f"{r['disc_s']:.0f}, {r['disc_starts']}, {r['disc_rounds']} | {r['wall_s'] - r['disc_s']:.0f} | "
                      f"{r['load_before']:.1f} | {r['sampler']} ({r['random_starts']}) | {r['multi_share']:.3f} | "
                      f"{r['infeasible_share']:.3f} / {r['failed_share']:.3f} |"
