@@ -58,8 +58,12 @@ def _run(method, ctx, test, baselines=("flat", "random")):
 def test_one_row_per_load_with_the_documented_columns(setup):
     ctx, test = setup
     df = _run(_Starts([flat_start(ctx.acopf)] * N, ctx, inference=0.4), ctx, test)
-    assert list(df.columns) == (BASE + SOLVE + ["start_kind", "start_options"]
+    assert list(df.columns) == (BASE + SOLVE + ["start_kind", "start_options", "load_factor", "n_optima"]
                                 + [f"{b}_{c}" for b in ("flat", "random") for c in SOLVE])
+    # the test frame here has no n_optima (-1: unknown); the load factor is the total over the nominal total
+    assert (df["n_optima"] == -1).all()
+    assert df["load_factor"].to_numpy() == pytest.approx([p.sum() / ctx.net.pd.sum() for p in test["pd"]], rel=1e-12)
+    assert 0.98 < df["load_factor"].min() <= df["load_factor"].max() < 1.02
     assert list(df["instance"]) == list(range(N)) and list(df["sample"]) == list(test["sample"])
     assert (df["method"] == "given").all()
     assert df["inference_time_s"].to_numpy() == pytest.approx(np.full(N, 0.4 / N), rel=1e-15)
@@ -127,7 +131,7 @@ class _NoSolve(Method):
 def test_a_method_with_its_own_final_step(setup):
     ctx, test = setup
     df = _run(_NoSolve({}, ctx), ctx, test)
-    assert list(df.columns) == BASE + ["value", "sample_seen"] + [f"{b}_{c}" for b in ("flat", "random")
+    assert list(df.columns) == BASE + ["value", "sample_seen", "load_factor", "n_optima"] + [f"{b}_{c}" for b in ("flat", "random")
                                                                   for c in SOLVE]
     assert list(df["value"]) == [0.0, 1.5, 3.0, 4.5] and list(df["sample_seen"]) == list(test["sample"])
     assert list(df["fallback"]) == [False, True, False, False]

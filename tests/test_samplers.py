@@ -147,3 +147,12 @@ def test_max_feasible_is_kept_per_network(tmp_path, monkeypatch):
     monkeypatch.setattr(samplers, "max_feasible_scaling", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved again")))
     again, info = samplers.resolve(s, net, cache_dir=tmp_path)
     assert again.u_star == first.u_star == info["u_star"] and len(list((tmp_path / "max_feasible").glob("*.json"))) == 1
+
+
+def test_another_setting_names_its_own_key():
+    """``data.test_sampler`` (the test loads' sampler) is checked by the same classes, each refusal
+    naming its own key."""
+    with pytest.raises(ConfigError, match=r"^data\.test_sampler\.l=1\.3 is above data\.test_sampler\.u=1\.2"):
+        make_sampler({"name": "glocal", "l": 1.3, "u": 1.2}, key="data.test_sampler")
+    with pytest.raises(ConfigError, match=r"^data\.test_sampler\.file='/nonexistent\.csv': no such file"):
+        make_sampler({"name": "profile", "file": "/nonexistent.csv"}, key="data.test_sampler")

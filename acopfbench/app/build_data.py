@@ -4,9 +4,10 @@
 
 Uses the same configuration as the runs (``conf/config.yaml``), so the dataset lands under the same
 cache key a run of that case will look for.  Prints the dataset's summary as JSON: every branch's
-ok / failed / vanished counts, the certified share and the build time.  Unreadable or invalid input
-(any :class:`acopfbench.core.errors.InputError`: case file, configuration, dataset) exits with status 2
-and one line ``error: ...`` on stderr.
+ok / failed / vanished counts, the certified share and the build time; with ``data.test_sampler``
+the test loads' own dataset too (``test_dataset``: its path, key, build time and counts).
+Unreadable or invalid input (any :class:`acopfbench.core.errors.InputError`: case file,
+configuration, dataset) exits with status 2 and one line ``error: ...`` on stderr.
 """
 
 from __future__ import annotations
@@ -49,13 +50,19 @@ def main() -> None:
 
 
 def _build(cfg, net) -> int:
-    """Build (or read) the run's dataset of ``net`` and print its summary as JSON."""
+    """Build (or read) the run's dataset of ``net`` (and the test loads' own, ``data.test_sampler``)
+    and print its summary as JSON."""
 
-    from acopfbench.bench.run_data import get_dataset
+    from acopfbench.bench.run_data import get_dataset, get_ood_dataset
     from acopfbench.core.jsonout import to_json
     spec, ds = get_dataset(cfg, net, progress=cfg.progress)
     out = {"case": net.name, "status": "built", "path": ds.path, "key": spec.key(), "build_time_s": ds.build_time_s,
            "warnings": list(net.warnings), **ds.summary()}
+    ood = get_ood_dataset(cfg, net, spec, progress=cfg.progress)
+    if ood is not None:
+        test_spec, test_ds = ood
+        out["test_dataset"] = {"path": test_ds.path, "key": test_spec.key(), "build_time_s": test_ds.build_time_s,
+                               **test_ds.summary()}
     print(to_json(out, indent=2))
     return 0
 

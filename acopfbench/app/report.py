@@ -1,7 +1,8 @@
 """``acopfbench-report`` / ``python -m acopfbench.report [key=value ...]``: the paper's figures and
-``REPORT.md`` (:mod:`acopfbench.reporting.paper_report`) and the leaderboard ``LEADERBOARD.md``
-with its figure (:mod:`acopfbench.reporting.leaderboard`) from the tracked runs; ``report.kind``
-picks which (``all``, ``paper``, ``leaderboard``); keys of ``conf/report.yaml``
+``REPORT.md`` (:mod:`acopfbench.reporting.paper_report`), the leaderboard ``LEADERBOARD.md``
+with its figure (:mod:`acopfbench.reporting.leaderboard`) and the regime map ``REGIME_MAP.md``
+with its figure (:mod:`acopfbench.reporting.regime_map`) from the tracked runs; ``report.kind``
+picks which (``all``, ``paper``, ``leaderboard``, ``regime_map``); keys of ``conf/report.yaml``
 (:class:`acopfbench.app.schema.ReportConfig`).
 """
 
@@ -12,7 +13,7 @@ import sys
 
 from acopfbench.core.threads import one_thread_per_process
 
-KINDS = ("all", "paper", "leaderboard")
+KINDS = ("all", "paper", "leaderboard", "regime_map")
 
 
 def _paper(cfg) -> None:
@@ -37,6 +38,20 @@ def _leaderboard(cfg, overrides: list[str]) -> None:
           f"-> {res['report']}")
 
 
+def _regime_map(cfg, overrides: list[str]) -> None:
+    from acopfbench.reporting.regime_map import generate
+    r = cfg.report
+    overrides = [o for o in overrides if not o.startswith("report.kind=")] + ["report.kind=regime_map"]
+    command = "acopfbench-report " + " ".join(shlex.quote(o) for o in overrides)
+    res = generate(cfg.tracking.uri, r.experiment, r.out_dir, command, r.sweep, bins=r.bins, n_boot=int(r.n_boot),
+                   level=float(r.level), boot_seed=int(r.boot_seed))
+    if res["message"]:  # no run with a load factor: what to run, and REGIME_MAP.md says the same
+        print(f"[acopfbench.report] regime map: {res['message']} -> {res['report']}")
+    else:
+        print(f"[acopfbench.report] regime map: {res['runs']} runs, {res['networks']} networks, {res['skipped']} "
+              f"runs without a load factor left out -> {res['report']}")
+
+
 def main() -> None:
     one_thread_per_process()  # before casadi, numpy or torch is loaded (acopfbench.core.threads)
     import hydra
@@ -56,11 +71,13 @@ def main() -> None:
         from acopfbench.app.settings import check_known_keys
         from acopfbench.core.errors import ConfigError, InputError
         from acopfbench.reporting.intervals import check_report_settings
+        from acopfbench.reporting.regime_map import check_bins
         job_started()
         r = cfg.report
         try:
             check_known_keys(cfg, ReportConfig)
             check_report_settings(n_boot=r.n_boot, level=r.level, boot_seed=r.boot_seed)
+            check_bins(r.bins)
             kind = str(r.kind)
             if kind not in KINDS:
                 raise ConfigError(f"report.kind={kind}: expected one of {', '.join(KINDS)}")
@@ -68,6 +85,8 @@ def main() -> None:
                 _paper(cfg)
             if kind in ("all", "leaderboard"):
                 _leaderboard(cfg, list(HydraConfig.get().overrides.task))
+            if kind in ("all", "regime_map"):
+                _regime_map(cfg, list(HydraConfig.get().overrides.task))
         except InputError as exc:  # one line, and Hydra adds no "Error executing job"
             print(f"acopfbench-report: error: {one_line(exc)}", file=sys.stderr)
             raise SystemExit(EXIT_INPUT_ERROR) from None

@@ -58,6 +58,12 @@ class DataConfig:
     # the load sampler (conf/data/sampler/, acopfbench/data/samplers.py): its name and parameters,
     # checked by the sampler's class; uniform_per_bus's variation None: the case's default
     sampler: dict[str, Any] = field(default_factory=dict)  # filled by the data/sampler group (uniform_per_bus)
+    # the test loads' own sampler (out of distribution), a mapping of data.sampler's schema:
+    # data.test_sampler={name: glocal, l: 0.8, u: 1.2}, +data/sampler@data.test_sampler=glocal (the
+    # group's file, then data.test_sampler.u=...) or a name alone; None: the test loads are the
+    # dataset's own split (acopfbench/bench/run_data.py, ood_spec).  Any, not a dict type:
+    # OmegaConf cannot merge a mapping into a None-valued Optional[Dict] node
+    test_sampler: Any = None
     # None: continuation labelling (uniform_per_bus) or every start, 0 random (the wide samplers); k: every start, k random
     random_starts: Optional[int] = None
     seed: int = 0
@@ -156,8 +162,11 @@ class ReportSettings:
     n_boot: int = 1000  # bootstrap replicates of each interval over seeds and test loads (acopfbench/reporting/intervals.py)
     level: float = 0.95  # the intervals' confidence level
     boot_seed: int = 0  # seed of the bootstrap (the report is reproducible from the same runs)
-    kind: str = "all"  # all | paper (REPORT.md and its figures) | leaderboard (LEADERBOARD.md and its figure)
+    # all | paper (REPORT.md and its figures) | leaderboard (LEADERBOARD.md and its figure) |
+    # regime_map (REGIME_MAP.md and its figure: global rates against the load factor)
+    kind: str = "all"
     min_seeds: int = 5  # the leaderboard marks a cell with fewer seeds, and lists it as missing
+    bins: int = 8  # the regime map's equal-width load-factor bins per network (acopfbench/reporting/regime_map.py)
 
 
 @dataclass

@@ -3,6 +3,12 @@
 :func:`run` takes the composed configuration (see :mod:`acopfbench.app.schema`) and a run directory,
 and writes there ``metrics.json``, ``instances.parquet`` (one row per test load), the training
 curves (``curves.csv``) and the trained weights (``weights.pt``).  Tracking is left to the caller.
+
+With ``data.test_sampler`` the method trains on the dataset's training split as without it, and is
+evaluated on the test loads' own dataset (another load sampler: out of distribution,
+:func:`acopfbench.bench.run_data.get_ood_dataset`).  The context then says so: ``test_sampler`` is
+that dataset's sampler content (``kind``, its parameters, ``seed``; None for an in-distribution
+run), ``test_dataset_key`` its key, ``test_dataset_summary`` its counts.
 """
 
 from __future__ import annotations
@@ -23,8 +29,8 @@ from acopfbench.core.versions import __version__
 from acopfbench.opf.acopf import ACOPF, ACOPF_IPOPT_OPTIONS
 from acopfbench.bench.settings import check_run
 from acopfbench.learning.train_config import TrainConfig
-from acopfbench.bench.run_data import get_dataset, local_shortfall, run_network
-from acopfbench.data.trainset import training_set
+from acopfbench.bench.run_data import get_dataset, get_ood_dataset, local_shortfall, run_network
+from acopfbench.data.trainset import out_of_distribution, training_set
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, get_method
 from acopfbench.bench.contract import TimeLimit, calling, check_prediction, describe, inputs_only, method_params, no_ipopt
@@ -78,6 +84,9 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     ts = training_set(ds, float(cfg.local_frac), seed=int(cfg.seed), test_frac=float(cfg.data.test_frac),
                       local_choice=cfg.data.local_choice, local_shortfall=local_shortfall(cfg, ds),
                       keep_infeasible=bool(cfg.data.get("keep_infeasible", False)))
+    ood = get_ood_dataset(cfg, net, spec, progress=progress)  # None: the test split is the dataset's own
+    if ood is not None:
+        ts = out_of_distribution(ts, ood[1], keep_infeasible=bool(cfg.data.get("keep_infeasible", False)))
     ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
                   ipopt_options=dict(cfg.solver.ipopt or {}))
     method = calling(name, "its constructor", cls, params, ctx)
@@ -101,9 +110,23 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"].get("variation"),
                "sampler": ds.meta["content"]["sampler"],
                "samples_infeasible": int((ds.samples.get("status", pd.Series(dtype=str)) == "infeasible").sum()),
-               "samples_multiple_optima": int((ds.samples.n_ok >= 2).sum())}
+               "samples_multiple_optima": int((ds.samples.n_ok >= 2).sum()),
+               **ood_context(ood)}
     _write_results(run_dir, df, info, method.models, metrics, context)
     return RunOutcome(metrics, context)
+
+
+def ood_context(ood) -> dict:
+    """The context's keys of the test loads' own dataset (``data.test_sampler``): ``test_sampler``
+    (its sampler content: ``kind``, parameters, ``seed``) and ``test_dataset_key``, both None for an
+    in-distribution run; with one, also ``test_dataset_path``, ``test_dataset_summary`` and
+    ``test_dataset_build_time_s``."""
+    if ood is None:
+        return {"test_sampler": None, "test_dataset_key": None}
+    test_spec, test_ds = ood
+    return {"test_sampler": test_ds.meta["content"]["sampler"],
+            "test_dataset_key": test_ds.meta.get("key", test_spec.key()), "test_dataset_path": test_ds.path,
+            "test_dataset_summary": test_ds.summary(), "test_dataset_build_time_s": test_ds.build_time_s}
 
 
 def fit_predict(method: Method, name: str, ts, timeout_s: float | None = None) -> tuple[dict, object, float, float]:

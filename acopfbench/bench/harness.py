@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import time
 
+import numpy as np
 import pandas as pd
 
 from acopfbench.learning.methods.base import (Context, InstanceRecord, Method, Prediction, baseline_start,
@@ -30,12 +31,15 @@ __all__ = ["evaluate", "paired_random_start"]
 def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
              baselines: tuple[str, ...] = ("flat", "random"), progress: bool | None = False) -> pd.DataFrame:
     """Per-instance records of ``method`` on ``test`` (one row per test load): the load, the
-    method's columns (:meth:`InstanceRecord.columns`) and each baseline's solve (``<b>_status``,
+    method's columns (:meth:`InstanceRecord.columns`), the load's regime (``load_factor``: its total
+    over the nominal total; ``n_optima``: the distinct optima labelled at it, -1 where the test frame
+    does not say) and each baseline's solve (``<b>_status``,
     ``<b>_success``, ``<b>_objective``, ``<b>_iterations``, ``<b>_time_s``).  Progress: a bar
     when ``progress`` (None: when stderr is a terminal), log lines in any case."""
     nlp = ctx.acopf
     n = len(test)
     per_inf = pred.inference_time_s / max(1, n)
+    nominal = float(np.sum(ctx.net.pd)) or 1.0
     rows = []
     t0 = time.perf_counter()
     log.info("evaluate %s on %d test loads (final solve + paired baselines %s)", method.name, n,
@@ -49,7 +53,9 @@ def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
             raise MethodContractError(f"method {describe(method.name)} broke the contract: solve_instance returned "
                                       f"{type(out).__name__} for test load {i}, expected an InstanceRecord")
         rec = {"instance": i, "sample": int(r.sample), "method": method.name, "f_global": float(r.f_global),
-               "inference_time_s": per_inf, **out.columns()}
+               "inference_time_s": per_inf, **out.columns(),
+               # the load's total over the nominal total, and its distinct optima (the regime it is in)
+               "load_factor": float(np.sum(r.pd)) / nominal, "n_optima": int(getattr(r, "n_optima", -1))}
         for b, st in base_starts.items():
             res = out.reuses(st)
             if res is None:

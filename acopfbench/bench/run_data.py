@@ -1,7 +1,9 @@
 """The network and dataset of one run, from its composed configuration: the dataset's settings
 (the ``data`` group, else the network's ``case_defaults``), its :class:`DatasetSpec`, and the
-dataset built or read from the cache, or read from an exported folder (``data.source``).  No torch
-here, so the dataset tools (``build_data``, ``export``) start without it.
+dataset built or read from the cache, or read from an exported folder (``data.source``), and, with
+``data.test_sampler``, the test loads' own dataset (:func:`ood_spec`, :func:`get_ood_dataset`: the
+same network and labelling, another load sampler).  No torch here, so the dataset tools
+(``build_data``, ``export``) start without it.
 
 With ``data.source`` the folder decides the network, its modifications and the dataset's settings
 (:func:`adopt_source`): a ``case``, ``modify`` or ``data.*`` setting the user gave that disagrees
@@ -33,7 +35,8 @@ log = logging.getLogger(__name__)
 
 
 def case_settings(cfg, net) -> dict:
-    """Dataset size, load variation and Lagrangian solve of this run: the ``data`` group where set, otherwise the
+    """Dataset size, load samplers (the dataset's and the test loads' own, ``data.test_sampler``, None
+    where null) and Lagrangian solve of this run: the ``data`` group where set, otherwise the
     network's ``case_defaults`` (the paper's sizes), otherwise ``other_case_defaults`` (all in
     ``conf/config.yaml``)."""
     defaults = cfg.case_defaults.get(net.modified_from or net.name) or cfg.other_case_defaults
@@ -41,8 +44,9 @@ def case_settings(cfg, net) -> dict:
     solve = cfg.data.get("lagrangian_solve")
     solve = solve if solve is not None else defaults.get("lagrangian_solve", "flat")
     sampler = data_sampler(cfg.data, variation=float(defaults.variation))
+    test_sampler = data_sampler(cfg.data, variation=float(defaults.variation), which="test_sampler")
     return {"n_samples": int(n), "sampler": sampler, "lagrangian_solve": str(solve),
-            "variation": getattr(sampler, "variation", None)}
+            "variation": getattr(sampler, "variation", None), "test_sampler": test_sampler}
 
 
 #: Random starts per sample of a wide sampler's dataset where ``data.random_starts`` is null: 0, so
@@ -102,6 +106,35 @@ def dataset_spec(cfg, net) -> DatasetSpec:
                        lagrangian_variants=tuple(variants), certificate=cfg.data.certificate,
                        discovery=disc, shard_size=int(cfg.data.shard_size),
                        lagrangian_solve=s["lagrangian_solve"], random_starts=random_starts(cfg, sampler))
+
+
+#: The test loads of ``data.test_sampler`` are drawn with seed ``data.seed + OOD_SEED_OFFSET``, a
+#: stream apart from the training loads' (``data.seed``): with the same seed, test sample k would be
+#: the dataset's sample k (under the same sampler) or a function of its draws (under another).
+OOD_SEED_OFFSET = 1
+
+
+def ood_spec(cfg, net, spec: DatasetSpec | None = None) -> DatasetSpec | None:
+    """The spec of the test loads' own dataset, where ``data.test_sampler`` is set (None where null):
+    the run's ``spec`` (:func:`dataset_spec`: network, solver options, certificate, discovery, shard
+    size) with the test sampler (u* resolved; its refusals name ``data.test_sampler``), the seed
+    ``data.seed + OOD_SEED_OFFSET``, ``round(data.test_frac * n_samples)`` samples (``n_samples`` the
+    run's resolved size, as many loads as the split would test), the test sampler's own
+    ``random_starts`` default and no Lagrangian variant (the targets are training targets, and the
+    labels' key does not cover them).  Its key is the labels' key of that content, as any dataset's."""
+    s = case_settings(cfg, net)
+    if s["test_sampler"] is None:
+        return None
+    spec = spec if spec is not None else dataset_spec(cfg, net)
+    from acopfbench.data.dataset import default_cache_dir
+    sampler, solved = resolve(s["test_sampler"], net, cache_dir=cfg.data.cache_dir or default_cache_dir(),
+                              key="data.test_sampler")
+    if solved:
+        log.info("data.test_sampler.u=max_feasible: u* = %.6g for %s (%d ACOPF trials)", solved["u_star"], net.name,
+                 len(solved["trials"]))
+    return dataclasses.replace(spec, sampler=sampler, seed=spec.seed + OOD_SEED_OFFSET,
+                               n_samples=int(round(float(cfg.data.test_frac) * s["n_samples"])),
+                               lagrangian_variants=(), random_starts=random_starts(cfg, sampler))
 
 
 #: ``data.*`` settings whose default (null) means "the case's default": set whenever not null.
@@ -274,12 +307,27 @@ def get_dataset(cfg, net, progress=None):
         log.info("dataset %s: %d samples read from the exported folder %s (key %s) in %.1f s", net.name,
                  len(ds.samples), cfg.data.source, ds.meta["key"], ds.build_time_s)
         return spec, ds
+    return spec, _build(cfg, spec, "dataset", progress, need_local=float(cfg.get("local_frac", 0.0)) > 0)
+
+
+def get_ood_dataset(cfg, net, spec: DatasetSpec, progress=None):
+    """(test spec, test dataset) of ``data.test_sampler`` (:func:`ood_spec`), None where it
+    is null: built or read from the cache by the same path as the run's dataset
+    (:func:`acopfbench.data.dataset.build_dataset`: the same starts, certificate and sample status),
+    also with ``data.source`` (the test loads' dataset is the cache's, on the folder's network)."""
+    test_spec = ood_spec(cfg, net, spec)
+    if test_spec is None:
+        return None
+    return test_spec, _build(cfg, test_spec, "test dataset (data.test_sampler)", progress, need_local=False)
+
+
+def _build(cfg, spec: DatasetSpec, what: str, progress, need_local: bool):
     cache = cfg.data.cache_dir or None
-    log.info("dataset %s: key %s, %d samples, sampler %s: building or reading from the cache %s", net.name,
+    log.info("%s %s: key %s, %d samples, sampler %s: building or reading from the cache %s", what, spec.net.name,
              spec.key(), spec.n_samples, json.dumps(spec.load_sampler.content(spec.seed)),
              cache or "runs/datasets (or $ACOPFBENCH_CACHE)")
     ds = build_dataset(spec, cache_dir=cache, n_jobs=int(cfg.parallel.n_jobs), backend=cfg.parallel.backend,
                        scheduler_address=cfg.parallel.scheduler_address or None, progress=progress,
-                       need_local=float(cfg.get("local_frac", 0.0)) > 0)
-    log.info("dataset %s ready in %.1f s at %s: %s", net.name, ds.build_time_s, ds.path, ds.summary())
-    return spec, ds
+                       need_local=need_local)
+    log.info("%s %s ready in %.1f s at %s: %s", what, spec.net.name, ds.build_time_s, ds.path, ds.summary())
+    return ds

@@ -72,27 +72,42 @@ def check_run(cfg) -> None:
     _CHECKED.add(digest)
 
 
-def data_sampler(data, variation: float | None = None):
+def data_sampler(data, variation: float | None = None, which: str = "sampler"):
     """The checked load sampler of ``data.sampler`` (:func:`acopfbench.data.samplers.make_sampler`),
     ``uniform_per_bus``'s null variation as ``variation`` (the case's default; its class default when
-    None, for checking before the case is known)."""
+    None, for checking before the case is known).  ``which="test_sampler"``: the sampler of
+    ``data.test_sampler`` (the test loads' own, out of distribution), each refusal naming
+    ``data.test_sampler.<key>`` (a name alone is that sampler with its defaults); None where it is
+    null (the test loads are the dataset's own split)."""
     from omegaconf import OmegaConf
 
     from acopfbench.data.samplers import make_sampler
-    d = OmegaConf.to_container(data.sampler, resolve=True) if OmegaConf.is_config(data.sampler) else dict(data.sampler)
+    node = data.get(which)
+    if node is None and which != "sampler":
+        return None
+    node = {} if node is None else node
+    d = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+    if isinstance(d, str) and which != "sampler":
+        d = {"name": d}  # a name alone: that sampler with its defaults (data.test_sampler=glocal)
+    if not isinstance(d, dict):
+        raise ConfigError(f"data.{which}={d!r}: expected a sampler mapping, its name and parameters as in "
+                          f"data.sampler (e.g. data.{which}={{name: glocal, l: 0.8, u: 1.2}} or "
+                          f"+data/sampler@data.{which}=glocal), or null")
+    d = dict(d)
     if d.get("name", "uniform_per_bus") == "uniform_per_bus" and d.get("variation") is None and variation is not None:
         d["variation"] = variation
-    return make_sampler(d)
+    return make_sampler(d, key=f"data.{which}")
 
 
 def check_data_settings(data) -> float:
-    """The ``data`` group: ``n_samples`` (None or >= 1), the load sampler (its class's checks),
-    ``random_starts`` (None or >= 0),
+    """The ``data`` group: ``n_samples`` (None or >= 1), the load sampler and the test loads' one
+    (``test_sampler``, None or a sampler: its class's checks), ``random_starts`` (None or >= 0),
     ``seed`` >= 0, ``test_frac`` in (0, 1), ``local_choice``, the Lagrangian variants, the
     certificate, ``lagrangian_solve``, ``shard_size`` >= 1 and ``discovery``; returns ``test_frac``."""
     from acopfbench.opf.lagrangian import VARIANTS
     checks.integer("data.n_samples", data.n_samples, none_ok=True)  # its lower bound: check_run_settings
     data_sampler(data)
+    data_sampler(data, which="test_sampler")
     checks.integer("data.random_starts", data.get("random_starts"), lo=0, none_ok=True)
     checks.integer("data.seed", data.seed, lo=0)
     tf = check_test_frac(data.test_frac)

@@ -71,14 +71,33 @@ def run_name(cfg) -> str:
 
 def config_hash(cfg) -> str:
     """A digest of the run's resolved configuration, without the keys that do not change its results
-    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``, ``method.timeout_s``): equal for a
-    rerun of the same job."""
+    (``tracking``, ``parallel``, ``progress``, ``data.cache_dir``, ``method.timeout_s``) and without
+    the settings added since whose null is the behaviour before them (:data:`NULL_UNCHANGED`): equal
+    for a rerun of the same job, and for a job run before those settings existed."""
     c = OmegaConf.to_container(cfg, resolve=True)
     for k in ("tracking", "parallel", "progress"):
         c.pop(k, None)
     (c.get("data") or {}).pop("cache_dir", None)
     (c.get("method") or {}).pop("timeout_s", None)  # a limit, not a setting: a finished run's results are the same
+    _drop_null_unchanged(c)
     return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+#: Settings whose null (the default) is what every run did before they existed: left out of the
+#: config's digest and of the MLflow params while null, so the runs made before them keep both.
+NULL_UNCHANGED = ("data.test_sampler",)
+
+
+def _drop_null_unchanged(c: dict) -> dict:
+    """``c`` (a resolved config, nested) without the :data:`NULL_UNCHANGED` keys that are null."""
+    for key in NULL_UNCHANGED:
+        node, leaf = key.rsplit(".", 1)
+        parent = c
+        for part in node.split("."):
+            parent = parent.get(part) if isinstance(parent, dict) else None
+        if isinstance(parent, dict) and leaf in parent and parent[leaf] is None:
+            del parent[leaf]
+    return c
 
 
 def finished_before(tr: Tracker, digest: str):
@@ -174,7 +193,7 @@ def tracked_run(cfg, run_dir: Path, multirun: bool, work: Callable, check: Calla
                      tr.run_id)
         with metric_sink(tr.sink):
             check()
-            resolved = OmegaConf.to_container(cfg, resolve=True)
+            resolved = _drop_null_unchanged(OmegaConf.to_container(cfg, resolve=True))
             tr.log_params({**{k: v for k, v in flatten(resolved).items() if not k.startswith("grid")},
                            **method_provenance(str(cfg.method.name)), **environment()})
             outcome = work()
@@ -202,6 +221,7 @@ def _finished(job: _Job, name: str, run_dir: Path, cfg, outcome) -> None:
                    "sampler": ctx["sampler"]["kind"], "samples_infeasible": ctx["samples_infeasible"],
                    "samples_multiple_optima": ctx["samples_multiple_optima"],
                    **{f"sampler.{k}": v for k, v in ctx["sampler"].items() if k != "kind"},
+                   **ood_params(ctx),
                    **{f"ipopt.{k}": v for k, v in ctx["ipopt_options"].items()}})
     tr.set_tag("network", ctx["case"])
     tr.log_metrics(metrics)
@@ -211,6 +231,17 @@ def _finished(job: _Job, name: str, run_dir: Path, cfg, outcome) -> None:
                                                    if isinstance(v, float)))
     shown = ", ".join(f"{k}={metrics[k]:.4g}" for k in SHOWN if isinstance(metrics.get(k), float))
     print(f"[acopfbench] {name}: {shown}  ->  {run_dir}")
+
+
+def ood_params(ctx: dict) -> dict:
+    """An out-of-distribution run's params (``data.test_sampler``): ``test_sampler`` (the test loads'
+    sampler), ``test_sampler.<parameter>`` (its seed included) and ``test_dataset_key``; none for an
+    in-distribution run, whose params are those of every run before the setting."""
+    t = ctx.get("test_sampler")
+    if not t:
+        return {}
+    return {"test_sampler": t["kind"], **{f"test_sampler.{k}": v for k, v in t.items() if k != "kind"},
+            "test_dataset_key": ctx["test_dataset_key"]}
 
 
 def _failed(exc: BaseException, job: _Job, name: str, run_dir: Path, multirun: bool):

@@ -12,12 +12,13 @@ from acopfbench.core.errors import ConfigError
 from acopfbench.data.samplers import KEY, Profile, Sampler
 
 
-def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None) -> tuple[float, dict]:
+def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None, key: str = KEY) -> tuple[float, dict]:
     """u*: the largest global load scaling (every load's P and Q times u) at which IPOPT still
     solves the ACOPF, by bisection from the nominal optimum (each trial warm-started from the
     nearest feasible one below it, the flat start as the fallback), to ``tol`` relative; search up
     to ``hi``.  Returns (u*, a record of the trials).  IPOPT's failure is no proof of infeasibility:
-    u* is the solver's loadability, as gridfm-datakit defines its bound."""
+    u* is the solver's loadability, as gridfm-datakit defines its bound.  ``key``: the sampler's
+    setting, named where the nominal load has no solution (``data.sampler`` or ``data.test_sampler``)."""
     from acopfbench.opf.acopf import ACOPF
     from acopfbench.opf.start import warm_start
     nlp = nlp or ACOPF(net)
@@ -35,7 +36,7 @@ def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None) -> t
 
     base = solve(1.0, None)
     if not base.success:
-        raise ConfigError(f"{KEY}.u=max_feasible: {net.name} has no ACOPF solution at its nominal load "
+        raise ConfigError(f"{key}.u=max_feasible: {net.name} has no ACOPF solution at its nominal load "
                           f"({base.status}), so no feasible scaling to start the bisection from; give u as a number")
     lo, lo_res, up = 1.0, base, None
     u = 1.0
@@ -58,11 +59,12 @@ def max_feasible_scaling(net, tol: float = 1e-3, hi: float = 4.0, nlp=None) -> t
     return lo, {"trials": trials, "reached_search_bound": False, "first_failure": up}
 
 
-def resolve(sampler: Sampler, net, cache_dir: str | Path | None = None) -> tuple[Sampler, dict]:
+def resolve(sampler: Sampler, net, cache_dir: str | Path | None = None, key: str = KEY) -> tuple[Sampler, dict]:
     """``sampler`` ready to draw on ``net``: a profile with ``u: max_feasible`` gets its u*
     (:func:`max_feasible_scaling`); returns (sampler, what was solved, for the dataset's meta).
     ``cache_dir``: a folder keeping each network's u* (``max_feasible/<fingerprint>.json``, keyed
-    by the network's arrays and the bisection's settings), so that later runs do not solve it again."""
+    by the network's arrays and the bisection's settings), so that later runs do not solve it again.
+    ``key``: the sampler's setting, for :func:`max_feasible_scaling`'s refusal."""
     if isinstance(sampler, Profile) and sampler.u == "max_feasible" and sampler.u_star is None:
         import dataclasses
         import json
@@ -77,7 +79,7 @@ def resolve(sampler: Sampler, net, cache_dir: str | Path | None = None) -> tuple
         except (OSError, ValueError):
             info = None  # unreadable: solved again and rewritten
         if info is None or not isinstance(info.get("u_star"), (int, float)):
-            u_star, found = max_feasible_scaling(net)
+            u_star, found = max_feasible_scaling(net, key=key)
             info = {"u_star": float(u_star), **found}
             if path is not None:
                 try:

@@ -1,7 +1,8 @@
 """Load samplers: how the loads of a dataset are drawn around the network's nominal loads.
 
 Each sampler is one class: it declares its parameters with their checks (:meth:`Sampler.check`,
-a :class:`~acopfbench.core.errors.ConfigError` naming ``data.sampler.<key>``), draws sample ``k``
+a :class:`~acopfbench.core.errors.ConfigError` naming ``data.sampler.<key>``, or the prefix the
+caller gives: ``data.test_sampler.<key>`` for the test loads' sampler), draws sample ``k``
 from ``numpy.random.default_rng([seed, k])`` alone (so shards, sizes and workers never change a
 sample), and gives its content for the cache key (:meth:`Sampler.content`) and its sentence for the
 data card (:meth:`Sampler.sentence`).  P and Q of a bus are scaled by the same factor (the power
@@ -17,7 +18,8 @@ factor kept) unless a sampler says otherwise.
                        length, times per-bus U[1 - sigma, 1 + sigma] noise
 =====================  ==============================================================================
 
-:func:`make_sampler` builds one from the ``data.sampler`` mapping (``name`` plus its parameters).
+:func:`make_sampler` builds one from the ``data.sampler`` mapping (``name`` plus its parameters), or
+from any mapping of that schema (``data.test_sampler``) with its key as the prefix of its refusals.
 """
 
 from __future__ import annotations
@@ -31,12 +33,13 @@ import numpy as np
 
 from acopfbench.core.errors import ConfigError
 
+#: The setting a sampler's refusals name by default (``data.test_sampler`` passes its own).
 KEY = "data.sampler"
 
 
-def _number(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
-    """``value`` as a finite float within the bounds, else :class:`ConfigError` naming ``data.sampler.<name>``."""
-    where = f"{KEY}.{name}={value!r}"
+def _number(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False, key: str = KEY) -> float:
+    """``value`` as a finite float within the bounds, else :class:`ConfigError` naming ``<key>.<name>``."""
+    where = f"{key}.{name}={value!r}"
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{where}: expected a finite number")
     v = float(value)
@@ -47,16 +50,16 @@ def _number(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) ->
     return v
 
 
-def _range(lo: float, hi: float) -> None:
+def _range(lo: float, hi: float, key: str = KEY) -> None:
     if lo > hi:
-        raise ConfigError(f"{KEY}.l={lo:g} is above {KEY}.u={hi:g}: expected l <= u (the range of the load factor)")
+        raise ConfigError(f"{key}.l={lo:g} is above {key}.u={hi:g}: expected l <= u (the range of the load factor)")
 
 
-def _factor_range(lo, hi) -> None:
-    """``data.sampler.l`` and ``.u``: finite, >= 0 and ``l <= u``."""
-    _number("l", lo, 0)
-    _number("u", hi, 0)
-    _range(lo, hi)
+def _factor_range(lo, hi, key: str = KEY) -> None:
+    """``<key>.l`` and ``.u``: finite, >= 0 and ``l <= u``."""
+    _number("l", lo, 0, key=key)
+    _number("u", hi, 0, key=key)
+    _range(lo, hi, key)
 
 
 @dataclass(frozen=True)
@@ -65,8 +68,8 @@ class Sampler:
 
     name = "sampler"
 
-    def check(self) -> None:
-        """:class:`ConfigError` naming the first parameter out of its range."""
+    def check(self, key: str = KEY) -> None:
+        """:class:`ConfigError` naming the first parameter out of its range (``<key>.<parameter>``)."""
 
     def prepare(self):
         """What every draw of one call shares (a profile's scaled series), passed to :meth:`factors`."""
@@ -105,8 +108,8 @@ class UniformPerBus(Sampler):
     variation: float = 0.01
     name = "uniform_per_bus"
 
-    def check(self) -> None:
-        _number("variation", self.variation, 0, 1, hi_open=True)
+    def check(self, key: str = KEY) -> None:
+        _number("variation", self.variation, 0, 1, hi_open=True, key=key)
 
     def factors(self, rng, k, n_bus, ctx=None):
         f = rng.uniform(1 - self.variation, 1 + self.variation, n_bus)
@@ -127,11 +130,11 @@ class Glocal(Sampler):
     noise: str = "lognormal"
     name = "glocal"
 
-    def check(self) -> None:
-        _factor_range(self.l, self.u)
+    def check(self, key: str = KEY) -> None:
+        _factor_range(self.l, self.u, key)
         if self.noise not in ("lognormal", "uniform"):
-            raise ConfigError(f"{KEY}.noise={self.noise!r}: expected lognormal or uniform")
-        _number("sigma", self.sigma, 0, 1 if self.noise == "uniform" else None, hi_open=True)
+            raise ConfigError(f"{key}.noise={self.noise!r}: expected lognormal or uniform")
+        _number("sigma", self.sigma, 0, 1 if self.noise == "uniform" else None, hi_open=True, key=key)
 
     def factors(self, rng, k, n_bus, ctx=None):
         alpha = rng.uniform(self.l, self.u)
@@ -156,10 +159,10 @@ class PerLoadUniform(Sampler):
     q: str = "same"  # "same": the power factor kept; "own": Q drawn separately
     name = "per_load_uniform"
 
-    def check(self) -> None:
-        _factor_range(self.l, self.u)
+    def check(self, key: str = KEY) -> None:
+        _factor_range(self.l, self.u, key)
         if self.q not in ("same", "own"):
-            raise ConfigError(f"{KEY}.q={self.q!r}: expected same (Q scaled with P) or own (its own factor)")
+            raise ConfigError(f"{key}.q={self.q!r}: expected same (Q scaled with P) or own (its own factor)")
 
     def factors(self, rng, k, n_bus, ctx=None):
         fp = rng.uniform(self.l, self.u, n_bus)
@@ -171,12 +174,12 @@ class PerLoadUniform(Sampler):
                 f"(OPFData's sampler, acopfbench's `per_load_uniform`)")
 
 
-def read_profile(path: str | Path, column: str | None = None) -> np.ndarray:
+def read_profile(path: str | Path, column: str | None = None, key: str = KEY) -> np.ndarray:
     """The one numeric column of aggregate load in the CSV or Parquet file ``path`` (``column`` names it
-    where the file has several), as floats; :class:`ConfigError` naming the file otherwise."""
+    where the file has several), as floats; :class:`ConfigError` naming the file (``<key>.file``) otherwise."""
     import pandas as pd
     p = Path(path)
-    where = f"{KEY}.file={str(path)!r}"
+    where = f"{key}.file={str(path)!r}"
     if not p.is_file():
         raise ConfigError(f"{where}: {'a folder, not a file' if p.is_dir() else 'no such file'}; expected a CSV or "
                           f"Parquet file with one column of aggregate load")
@@ -189,13 +192,13 @@ def read_profile(path: str | Path, column: str | None = None) -> np.ndarray:
                           f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
     if column is not None:
         if column not in df.columns:
-            raise ConfigError(f"{KEY}.column={column!r}: not a column of {p.name} (it has {', '.join(map(str, df.columns[:8]))})")
+            raise ConfigError(f"{key}.column={column!r}: not a column of {p.name} (it has {', '.join(map(str, df.columns[:8]))})")
         series = df[column]
     else:
         numeric = [c for c in df.columns if pd.api.types.is_numeric_dtype(df[c])]
         if len(df.columns) != 1 and len(numeric) != 1:
             raise ConfigError(f"{where}: {len(df.columns)} columns ({', '.join(map(str, df.columns[:8]))}); "
-                              f"name the load's with {KEY}.column=...")
+                              f"name the load's with {key}.column=...")
         series = df[numeric[0]] if numeric else df[df.columns[0]]
     values = pd.to_numeric(series, errors="coerce").to_numpy(float)
     if len(values) == 0:
@@ -222,22 +225,22 @@ class Profile(Sampler):
     u_star: float | None = None
     name = "profile"
 
-    def check(self) -> None:
+    def check(self, key: str = KEY) -> None:
         if not self.file:
-            raise ConfigError(f"{KEY}.file is not set: give a CSV or Parquet file with one column of aggregate load "
+            raise ConfigError(f"{key}.file is not set: give a CSV or Parquet file with one column of aggregate load "
                               f"(the package ships one: {example_profile()})")
-        read_profile(self.file, self.column)
-        _number("sigma", self.sigma, 0, 1, hi_open=True)
+        read_profile(self.file, self.column, key)
+        _number("sigma", self.sigma, 0, 1, hi_open=True, key=key)
         if self.u == "max_feasible":
-            _number("r", self.r, 0, 1, lo_open=True, hi_open=True)
+            _number("r", self.r, 0, 1, lo_open=True, hi_open=True, key=key)
             if self.u_star is not None:
-                _number("u_star", self.u_star, 0, lo_open=True)
+                _number("u_star", self.u_star, 0, lo_open=True, key=key)
         else:
             if isinstance(self.u, str):
-                raise ConfigError(f"{KEY}.u={self.u!r}: expected a number or max_feasible")
+                raise ConfigError(f"{key}.u={self.u!r}: expected a number or max_feasible")
             if self.l is None:
-                raise ConfigError(f"{KEY}.l is not set: expected a number (the profile's minimum maps to it)")
-            _factor_range(self.l, self.u)
+                raise ConfigError(f"{key}.l is not set: expected a number (the profile's minimum maps to it)")
+            _factor_range(self.l, self.u, key)
 
     def bounds(self) -> tuple[float, float]:
         """The [lo, hi] the profile is scaled into."""
@@ -290,14 +293,15 @@ def example_profile() -> Path:
     return Path(__file__).with_name("profiles") / "example_daily.csv"
 
 
-def make_sampler(cfg) -> Sampler:
-    """The checked sampler of the ``data.sampler`` mapping (``name`` and its parameters)."""
+def make_sampler(cfg, key: str = KEY) -> Sampler:
+    """The checked sampler of the ``data.sampler`` mapping (``name`` and its parameters); ``key``: the
+    setting the mapping is (``data.test_sampler``), named in every refusal as ``<key>.<parameter>``."""
     d = dict(cfg or {})
     name = d.pop("name", "uniform_per_bus")
     if name not in SAMPLERS:
         import difflib
         near = difflib.get_close_matches(str(name), list(SAMPLERS), n=1)
-        raise ConfigError(f"{KEY}.name={name!r}: no such load sampler{f' (did you mean {near[0]}?)' if near else ''}; "
+        raise ConfigError(f"{key}.name={name!r}: no such load sampler{f' (did you mean {near[0]}?)' if near else ''}; "
                           f"valid: {', '.join(SAMPLERS)}")
     cls = SAMPLERS[name]
     if name == "profile" and not d.get("file"):
@@ -307,10 +311,10 @@ def make_sampler(cfg) -> Sampler:
     if unknown:
         import difflib
         near = difflib.get_close_matches(unknown[0], sorted(known), n=1)
-        raise ConfigError(f"{KEY}.{unknown[0]}: not a parameter of the {name} sampler"
+        raise ConfigError(f"{key}.{unknown[0]}: not a parameter of the {name} sampler"
                           f"{f' (did you mean {near[0]}?)' if near else ''}; its parameters: {', '.join(sorted(known))}")
     s = cls(**{k: v for k, v in d.items() if v is not None or k in ("column", "u_star")})
-    s.check()
+    s.check(key)
     return s
 
 

@@ -3,10 +3,13 @@
 (:func:`training_set`.)  The samples without a global
 label are skipped (counted in ``info``; ``keep_infeasible`` hands the infeasible and failed ones to
 the method apart, for infeasibility-detection work); the test split is always labelled global.
+:func:`out_of_distribution` replaces the test split by the globally labelled samples of another
+dataset (``data.test_sampler``: the same network and labelling, another load sampler).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -115,15 +118,20 @@ def validation_split(n: int, val_frac: float, seed: int) -> tuple[np.ndarray, np
     return perm[:n_val], perm[n_val:]
 
 
-def unlabelled_split(samples: pd.DataFrame, seed: int, test_frac: float) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(train, test) of the samples without a global label whose ``status`` says why
-    (``infeasible``, ``failed``): permuted by ``numpy.random.default_rng([seed, 1])`` (a stream of
-    its own, so the labelled split does not move), the first ``round(test_frac * n)`` test."""
+def unlabelled(samples: pd.DataFrame) -> pd.DataFrame:
+    """The samples without a global label whose ``status`` says why (``infeasible``, ``failed``), in
+    table order: columns ``sample``, ``status``, ``pd``, ``qd`` (none in a table without ``status``)."""
     cols = ["sample", "status", "pd", "qd"]
     if "status" not in samples:
-        empty = pd.DataFrame(columns=cols)
-        return empty, empty.copy()
-    un = samples[samples.status.isin(["infeasible", "failed"])][cols].reset_index(drop=True)
+        return pd.DataFrame(columns=cols)
+    return samples[samples.status.isin(["infeasible", "failed"])][cols].reset_index(drop=True)
+
+
+def unlabelled_split(samples: pd.DataFrame, seed: int, test_frac: float) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(train, test) of the samples without a global label whose ``status`` says why
+    (:func:`unlabelled`): permuted by ``numpy.random.default_rng([seed, 1])`` (a stream of
+    its own, so the labelled split does not move), the first ``round(test_frac * n)`` test."""
+    un = unlabelled(samples)
     perm = np.random.default_rng([seed, 1]).permutation(len(un))
     n_test = int(round(test_frac * len(un)))
     return (un.iloc[perm[n_test:]].reset_index(drop=True), un.iloc[perm[:n_test]].reset_index(drop=True))
@@ -184,13 +192,9 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
         r["label_branch"] = int(src["branch"])
         rows.append(r)
     train = pd.DataFrame(rows)
-    test = glob.loc[test_ids].reset_index()
-    test["label_branch"] = test["branch"]
     s_idx = ds.samples.set_index("sample")
-    for df in (train, test):
-        df["pd"] = [s_idx.at[s, "pd"] for s in df["sample"]]
-        df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
-        df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
+    _add_loads(train, s_idx)
+    test = global_rows(ds, test_ids, glob, s_idx)
     info = {"n_train": n_train, "n_test": int(n_test), "n_local": n_local, "local_frac": local_frac,
             "n_train_split": n_split, "train_left_out_without_local": n_split - n_train,
             "samples_without_global": dropped, "train_with_local_available": int(has_local.sum()),
@@ -202,3 +206,48 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
         info.update({"n_unlabelled_train": len(un_train), "n_unlabelled_test": len(un_test)})
     return TrainingSet(train=train, test=test, local_frac=local_frac, n_local=n_local, info=info,
                        unlabelled_train=un_train, unlabelled_test=un_test)
+
+
+def _add_loads(df: pd.DataFrame, s_idx: pd.DataFrame) -> None:
+    """Each row's load (``pd``, ``qd``) and ``f_global``, from the samples table indexed by sample."""
+    df["pd"] = [s_idx.at[s, "pd"] for s in df["sample"]]
+    df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
+    df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
+
+
+def global_rows(ds: LabelledDataset, ids, glob: pd.DataFrame | None = None,
+                s_idx: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The test rows of the samples ``ids`` of ``ds`` (each with a global label), in that order: the
+    global solution's row (``label_branch`` its branch), the load (``pd``, ``qd``), ``f_global`` and
+    ``n_optima`` (the distinct optima the labelling found: the regime the load is in).  ``glob``,
+    ``s_idx``: the global rows by sample and the samples table by sample, where the caller has them."""
+    if glob is None:
+        sol = ds.solutions
+        glob = sol[(sol.status == "ok") & (sol.label == "global")].set_index("sample")
+    s_idx = ds.samples.set_index("sample") if s_idx is None else s_idx
+    test = glob.loc[np.asarray(ids, dtype=int)].reset_index()
+    test["label_branch"] = test["branch"]
+    _add_loads(test, s_idx)
+    test["n_optima"] = [int(s_idx.at[s, "n_ok"]) for s in test["sample"]]  # distinct optima found (a label)
+    return test
+
+
+def out_of_distribution(ts: TrainingSet, test_ds: LabelledDataset, keep_infeasible: bool = False) -> TrainingSet:
+    """``ts`` with its test split replaced by the test loads' own dataset ``test_ds`` (another load
+    sampler, ``data.test_sampler``): every sample of it with a global label, in sample order
+    (:func:`global_rows`); those without one are left out, as in any test split, and counted
+    (``info["test_samples_without_global"]``, of ``info["test_dataset_samples"]``).  The training
+    split and its info are unchanged; ``info["n_test"]`` is the new split's size,
+    ``info["n_test_in_distribution"]`` the size of the split it replaces (not evaluated).
+    ``keep_infeasible``: ``unlabelled_test`` holds ``test_ds``'s unlabelled samples (:func:`unlabelled`)."""
+    test_ds.require_global()
+    smp = test_ds.samples
+    ids = smp.loc[smp.global_branch >= 0, "sample"].to_numpy()
+    test = global_rows(test_ds, ids)
+    info = {**ts.info, "n_test": len(test), "n_test_in_distribution": ts.info["n_test"],
+            "test_dataset_samples": int(len(smp)), "test_samples_without_global": int(len(smp) - len(ids))}
+    un_test = ts.unlabelled_test
+    if keep_infeasible:
+        un_test = unlabelled(smp)
+        info["n_unlabelled_test"] = len(un_test)
+    return dataclasses.replace(ts, test=test, info=info, unlabelled_test=un_test)

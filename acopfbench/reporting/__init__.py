@@ -1,5 +1,6 @@
 """Tables and figures from tracked runs: REPORT.md and the paper's figures, the intervals over seeds,
-the claims, the local-optima atlas and the scale figure.
+the claims, the local-optima atlas, the scale figure and the regime map (global rates against the
+load factor).
 
 May import: ``core`` to ``tracking``.  Public names (imported on first use): see :data:`__all__`.
 """

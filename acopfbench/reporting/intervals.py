@@ -75,14 +75,40 @@ def _pf_ratio(df):
     return _a(df, "predicted_cost") / _a(df, "f_global")
 
 
+def _global(df):
+    """1 where the final solve converged at the global cost (within GLOBAL_RTOL), else 0."""
+    return (_ok(df) & (_ratio(df) <= 1 + GLOBAL_RTOL)).astype(float)
+
+
+def _pf_global(df):
+    """1 where the predicted cost is within GLOBAL_RTOL of the global, else 0 (power_flow)."""
+    return (np.abs(_pf_ratio(df) - 1) <= GLOBAL_RTOL).astype(float)
+
+
+def _n_optima(df):
+    """The distinct optima labelled for each test load (``n_optima``; -1: not known)."""
+    return _a(df, "n_optima")
+
+
+def _regime(global_value) -> dict[str, Stat]:
+    """The statistics of the loads' regime (their ``n_optima``, written by
+    :func:`acopfbench.bench.harness.evaluate`; a table of an older run lacks it, the statistic is then
+    NaN): the share of the loads of known count with two or more optima, and the global rate over
+    those loads only (NaN where there is none)."""
+    return {"multi_optima_rate": Stat(lambda d: (_n_optima(d) >= 2).astype(float), "mean",
+                                      lambda d: _n_optima(d) >= 0),
+            "multi_optima_global_rate": Stat(global_value, "mean", lambda d: _n_optima(d) >= 2)}
+
+
 #: Method kind -> metric -> its definition over test loads, as :mod:`acopfbench.bench.metrics` computes
 #: it (``tests/test_intervals.py`` checks each against :func:`acopfbench.bench.metrics.compute`).
 STATS: dict[str, dict[str, Stat]] = {
     "acopf": {
         "cost_ratio_mean": Stat(_ratio, "mean", _ok),
         "cost_ratio_max": Stat(_ratio, "max", _ok),
-        "global_rate": Stat(lambda d: (_ok(d) & (_ratio(d) <= 1 + GLOBAL_RTOL)).astype(float)),
+        "global_rate": Stat(_global),
         "convergence_rate": Stat(lambda d: _ok(d).astype(float)),
+        **_regime(_global),
         "ipopt_iter_median": Stat(lambda d: _a(d, "iterations"), "median"),
         "ipopt_time_mean_s": Stat(lambda d: _a(d, "time_s")),
         "time_mean_s": Stat(_t),
@@ -102,8 +128,9 @@ STATS: dict[str, dict[str, Stat]] = {
     "power_flow": {
         "cost_ratio_mean": Stat(_pf_ratio),
         "cost_ratio_max": Stat(_pf_ratio, "max"),
-        "global_rate": Stat(lambda d: (np.abs(_pf_ratio(d) - 1) <= GLOBAL_RTOL).astype(float)),
+        "global_rate": Stat(_pf_global),
         "convergence_rate": Stat(lambda d: _a(d, "pf_converged", bool).astype(float)),
+        **_regime(_pf_global),
         "pf_cost_ratio_mean": Stat(lambda d: _a(d, "pf_cost") / _a(d, "f_global"), "mean",
                                    lambda d: _a(d, "pf_converged", bool)),
         "max_violation": Stat(lambda d: _a(d, "max_violation"), "max"),

@@ -38,22 +38,38 @@ log = logging.getLogger(__name__)
 def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
     """One row per FINISHED child run, the latest per case, method, local_frac and seed: params
     case/method/local_frac/seed, the method's package and version (a plugin's, or acopfbench's),
-    the job's command-line overrides (where logged), all metrics, run id, dir."""
+    the job's command-line overrides (where logged), the load sampler (:func:`sampler_of`), all
+    metrics, run id, dir."""
+    jobs = job_runs(uri, experiment, sweep)
+    if not len(jobs):
+        return jobs
+    keys = ["case", "method", "local_frac", "seed"]
+    df = latest(jobs[jobs.status == "FINISHED"].drop(columns="status").to_dict("records"), keys)
+    return df.sort_values(keys).reset_index(drop=True) if len(df) else df
+
+
+def job_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
+    """One row per job run of ``experiment`` (only the children of ``sweep`` when given), whatever
+    its MLflow status (``status``: FINISHED, FAILED, KILLED, RUNNING, ...), with the columns of
+    :func:`load_runs`.  A FINISHED run without a ``method`` param (logged when a job ends) and any
+    run without its config's params (a job that failed before logging them) is left out: it names
+    no cell.  The leaderboard reads this to mark the cells whose runs failed."""
     client, exp_id = open_experiment(uri, experiment, "run some experiments first")
     runs = search_runs(client, uri, exp_id)
     parents = set(sweep_ids(runs, sweep, f"experiment {experiment!r}"))
     rows = []
     for r in runs:
-        if r.info.status != "FINISHED" or r.data.tags.get("acopfbench.kind") == "sweep":
+        if r.data.tags.get("acopfbench.kind") == "sweep":
             continue
         if parents and r.data.tags.get("mlflow.parentRunId") not in parents:
             continue
         p = r.data.params
-        if "method" not in p:
+        if "method" not in p and (r.info.status == "FINISHED" or "method.name" not in p or "case" not in p):
             continue
-        rows.append({"run_id": r.info.run_id, "start_time": r.info.start_time,
+        rows.append({"run_id": r.info.run_id, "start_time": r.info.start_time, "status": r.info.status,
                      "case": _case_name(p.get("case", "")), "method": method_label(p),
                      "local_frac": float(p.get("local_frac", "nan")), "seed": _seed(p.get("seed")),
+                     "sampler": sampler_of(p),
                      "n_samples": p.get("n_samples"), "output_map": p.get("method.output_map"),
                      "package": p.get("method_package", "acopfbench"),
                      "package_version": p.get("method_package_version", p.get("package_version")),
@@ -61,9 +77,15 @@ def load_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFra
                      "point_key": point_key(p),
                      "artifact_uri": r.info.artifact_uri,
                      "run_dir": r.data.tags.get("run_dir"), **r.data.metrics})
-    keys = ["case", "method", "local_frac", "seed"]
-    df = latest(rows, keys)
-    return df.sort_values(keys).reset_index(drop=True) if len(df) else df
+    return pd.DataFrame(rows)
+
+
+def sampler_of(params: dict) -> str:
+    """The load sampler a run's dataset was drawn with: the ``sampler`` param a finished run logs
+    from its context, else its config's ``data.sampler.name``; a run logged before samplers existed
+    drew with the paper's, ``uniform_per_bus``."""
+    s = params.get("sampler", params.get("data.sampler.name"))
+    return str(s) if s not in (None, "", "None") else "uniform_per_bus"
 
 
 def _seed(s) -> int:
@@ -292,18 +314,21 @@ def generate(uri: str, experiment: str, out_dir: str | Path, sweep: str | None =
 
 def generate_leaderboard(uri: str, experiment: str, out_dir: str | Path, command: str, sweep: str | None = None,
                          n_boot: int = 1000, level: float = 0.95, boot_seed: int = 0, min_seeds: int = 5) -> dict:
-    """``LEADERBOARD.md``, ``leaderboard.csv`` and ``fig_leaderboard`` in ``out_dir`` from the
-    tracked runs (:mod:`acopfbench.reporting.leaderboard`); ``command`` is the one written at its
-    top (the command that regenerates it)."""
+    """``LEADERBOARD.md``, ``leaderboard.csv`` and ``fig_leaderboard`` (the paper's regime only) in
+    ``out_dir`` from the tracked runs of every status (:func:`job_runs`: the numbers from the
+    FINISHED ones, the others mark their cells; :mod:`acopfbench.reporting.leaderboard`);
+    ``command`` is the one written at its top (the command that regenerates it)."""
     from acopfbench.reporting import leaderboard
     from acopfbench.reporting.leaderboard_figure import fig_leaderboard
     out = Path(out_dir)
-    runs = load_runs(uri, experiment, sweep)
-    lb = leaderboard.build(runs, lambda r: instances(r, uri), command, n_boot=n_boot, seed=boot_seed, level=level,
+    jobs = job_runs(uri, experiment, sweep)
+    lb = leaderboard.build(jobs, lambda r: instances(r, uri), command, n_boot=n_boot, seed=boot_seed, level=level,
                            min_seeds=min_seeds)
-    figs = fig_leaderboard(lb, out) if len(lb.points) else []
+    paper = leaderboard.paper_view(lb)
+    figs = fig_leaderboard(paper, out) if len(paper.points) else []
     files = leaderboard.write(lb, out, figs)
-    gaps = sum(len(leaderboard.missing(lb, lf)) for lf in set(lb.points.local_frac)) if len(lb.points) else 0
-    log.info("leaderboard: %d runs, %d cells, %d missing -> %s", len(runs), len(lb.points), gaps, out / "LEADERBOARD.md")
-    return {"runs": int(len(runs)), "cells": int(len(lb.points)), "missing": int(gaps),
+    gaps = leaderboard.n_missing(lb)
+    log.info("leaderboard: %d runs, %d cells, %d missing -> %s", lb.n_read, len(lb.points), gaps,
+             out / "LEADERBOARD.md")
+    return {"runs": int(lb.n_read), "cells": int(len(lb.points)), "missing": int(gaps),
             "report": str(out / "LEADERBOARD.md"), "files": files}

@@ -2,6 +2,8 @@ defaults:
   - sampler: uniform_per_bus   # the load sampler: uniform_per_bus | glocal | per_load_uniform | profile (conf/data/sampler/)
   - _self_
 
+test_sampler: null     # null: the test loads are the dataset's split; a sampler (its mapping, or
+                       # +data/sampler@data.test_sampler=glocal): the test loads' own dataset (out of distribution)
 n_samples: null        # null: case_defaults (4000 for 22-bus, 1900 for 118-bus, 2000 for 39-bus)
 random_starts: null    # null: each sample labelled by continuation of the nominal optima (the paper's sampler);
                        # k: from every start (nominal optima, flat, k random); the wide samplers' null is 0 (measured)
