@@ -2,7 +2,7 @@
 default starts and the oracle (issue 12).
 
     OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/bench_scale.py --case PATH \
-        [--n-samples 400] [--variation 0.01] [--study-loads 20] [--tag NAME]
+        [--n-samples 400] [--variation 0.01 | --sampler YAML] [--test-frac F] [--study-loads 20] [--tag NAME]
 
 For one network (a MATPOWER file) it runs, each through :func:`acopfbench.bench.experiment.run_job`
 (dataset from the cache, ``data.lagrangian_variants=[]``, ``data.certificate=false``, discovery
@@ -42,6 +42,7 @@ from pathlib import Path
 os.environ["OMP_NUM_THREADS"] = "1"
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 import pandas as pd  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,11 +77,21 @@ OPTION_SETS = {
 }
 
 
-def compose(case: str, n_samples: int, variation: float, cache_dir: str, extra: list[str]):
+def sampler_overrides(variation: float, sampler: dict | None) -> list[str]:
+    """The load sampler's overrides: the paper's per-bus factor of ``variation``, or ``sampler``
+    (a ``data.sampler`` mapping, e.g. PGLearn's glocal) selected by its group and its parameters."""
+    if not sampler:
+        return [f"data.sampler.variation={variation}"]
+    sampler = dict(sampler)
+    return [f"data/sampler={sampler.pop('name')}"] + [f"data.sampler.{k}={v}" for k, v in sampler.items()]
+
+
+def compose(case: str, n_samples: int, variation: float, cache_dir: str, extra: list[str],
+            sampler: dict | None = None):
     from hydra import compose as _compose, initialize_config_dir
     from acopfbench.app.schema import register
     register()
-    ov = [f"case={case}", f"data.n_samples={n_samples}", f"data.sampler.variation={variation}",
+    ov = [f"case={case}", f"data.n_samples={n_samples}", *sampler_overrides(variation, sampler),
           f"data.cache_dir={cache_dir}", *BASE_OVERRIDES, *extra]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         return _compose("config", overrides=ov)
@@ -172,13 +183,15 @@ def study(cfg, n_loads: int) -> list[dict]:
 
 def run_network(a) -> dict:
     from acopfbench.bench.experiment import run_job
-    out = {"case": a.case, "n_samples": a.n_samples, "variation": a.variation, "tag": a.tag, "runs": {}}
+    out = {"case": a.case, "n_samples": a.n_samples, "variation": a.variation, "sampler": a.sampler, "tag": a.tag,
+           "runs": {}}
     tables = {}
+    split = [f"data.test_frac={a.test_frac}"] if a.test_frac else []
     for label, (ov, with_base) in RUNS.items():
         if label not in a.runs:
             continue
         base = ["solver.baselines=[flat,default]"] if with_base else ["solver.baselines=[]"]
-        cfg = compose(a.case, a.n_samples, a.variation, a.cache_dir, ov + base)
+        cfg = compose(a.case, a.n_samples, a.variation, a.cache_dir, ov + base + split, a.sampler)
         t0 = time.perf_counter()
         run_dir = Path(a.run_root) / f"{Path(a.case).stem}-{a.tag}-{label}"
         done = all((run_dir / f).exists() for f in ("instances.parquet", "metrics.json", "context.json"))
@@ -193,7 +206,8 @@ def run_network(a) -> dict:
         out["runs"][label] = {"wall_s": time.perf_counter() - t0, "reused": reused,
                               "train": {k: v for k, v in metrics.items() if k.startswith("train_")}}
         out["network"] = context["case"]
-        out["dataset"] = {k: context[k] for k in ("dataset_key", "dataset_path", "n_samples", "variation")}
+        out["dataset"] = {k: context.get(k) for k in ("dataset_key", "dataset_path", "n_samples", "variation", "sampler")}
+        out["dataset"]["test_loads_left_out"] = context["training_set"].get("samples_without_global")
         out["dataset"]["n_train"] = context["training_set"].get("n_train")
         out["dataset"]["build_time_s"] = metrics.get("dataset_build_time_s")
         print(f"{label}: {json.dumps(metrics.get('ipopt_iter_median'))} iterations (median)", flush=True)
@@ -212,7 +226,7 @@ def run_network(a) -> dict:
     out["per_load"] = per_load
     out["study_loads"] = a.study_loads
     if a.study_loads > 0:
-        out["study"] = study(compose(a.case, a.n_samples, a.variation, a.cache_dir, ["method=regression_pd"]),
+        out["study"] = study(compose(a.case, a.n_samples, a.variation, a.cache_dir, ["method=regression_pd", *split], a.sampler),
                              a.study_loads)
     return out
 
@@ -230,8 +244,12 @@ def render(entries: list[dict]) -> str:
         lines.append(f"\n## {e['network']} ({e['tag']})\n")
         lines.append(f"`{e['command']}` ({e['date']}, {e['cpu']}, 1-min load average {e['load_before']} before, "
                      f"{e['load_after']} after)\n")
-        lines.append(f"Dataset: {ds['n_samples']} loads, per-bus factor U(1 - {ds['variation']}, 1 + {ds['variation']}) "
-                     f"on Pd and Qd, {ds['n_train']} training and {e['rows']['flat']['n']} test loads, key "
+        smp = ds.get("sampler") or {}
+        draw = (f"per-bus factor U(1 - {ds['variation']}, 1 + {ds['variation']}) on Pd and Qd"
+                if smp.get("kind", "uniform_per_bus") == "uniform_per_bus" else
+                f"sampler {smp.get('kind')} ({', '.join(f'{k} {v}' for k, v in smp.items() if k not in ('kind', 'seed'))}); "
+                f"{ds.get('test_loads_left_out') or 0} samples without a global label left out")
+        lines.append(f"Dataset: {ds['n_samples']} loads, {draw}, {ds['n_train']} training and {e['rows']['flat']['n']} test loads, key "
                      f"{ds['dataset_key']}; no Lagrangian targets, no certificate, discovery from the flat start only "
                      f"(build {ds['build_time_s']:.0f} s, or 0 when read from the cache).\n")
         lines.append("| start | converged | cost ratio mean / max | median iterations | median IPOPT time [s] "
@@ -278,6 +296,10 @@ def main(argv=None) -> int:
     ap.add_argument("--render-only", action="store_true", help="rewrite RESULTS_scale.md and the figure from the JSON")
     ap.add_argument("--n-samples", type=int, default=400)
     ap.add_argument("--variation", type=float, default=0.01)
+    ap.add_argument("--sampler", type=yaml.safe_load, default=None,
+                    help="data.sampler as YAML, e.g. '{name: glocal, l: 0.8, u: 1.2, sigma: 0.15, noise: lognormal}' "
+                         "(default: the paper's per-bus factor of --variation)")
+    ap.add_argument("--test-frac", type=float, default=None, help="data.test_frac (default: the config's)")
     ap.add_argument("--study-loads", type=int, default=20)
     ap.add_argument("--tag", default="pm1pct")
     ap.add_argument("--fig-tag", default="pm1pct", help="the tag whose entries the figure shows")
