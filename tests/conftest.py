@@ -312,7 +312,7 @@ def broken_plugin(tmp_path_factory) -> Path:
 def nn_plugin(tmp_path_factory) -> Path:
     """A folder holding the example plugin ``acopfbench-nn`` 0.1.0 (examples/acopfbench-nn)."""
     return fake_install(tmp_path_factory.getbasetemp() / "plugin-nn", "acopfbench-nn", "0.1.0",
-                        EXAMPLE_PLUGIN / "acopfbench_nn", {"nearest_neighbour": "acopfbench_nn.method:NearestNeighbour"})
+                        EXAMPLE_PLUGIN / "acopfbench_nn", {"knn": "acopfbench_nn.method:NearestNeighbour"})
 
 
 @pytest.fixture

@@ -356,10 +356,10 @@ def _failing_track(monkeypatch, fail_branches):
     """Continuation of the given branches fails (IPOPT stopped after one iteration)."""
     orig = labelling._track
 
-    def track(nlp, branch, pd_, qd_, spec):
+    def track(nlp, branch, pd_, qd_, spec, outage=None):
         if branch.index in fail_branches:
-            return nlp.solve(pd_, qd_, start="flat", options={"max_iter": 1}), "warm"
-        return orig(nlp, branch, pd_, qd_, spec)
+            return nlp.solve(pd_, qd_, start="flat", options={"max_iter": 1}, outage=outage), "warm"
+        return orig(nlp, branch, pd_, qd_, spec, outage)
 
     monkeypatch.setattr(labelling, "_track", track)
 
@@ -410,10 +410,10 @@ def no_global(built, monkeypatch):
     nlp = labelling._context(built.spec)["acopf"]
     orig = nlp.solve
 
-    def solve(pd_=None, qd_=None, start="flat", options=None, seed=None):
+    def solve(pd_=None, qd_=None, start="flat", options=None, seed=None, outage=None):
         if isinstance(start, str) and start == "flat":
             options = dict(options or {}, max_iter=1)
-        return orig(pd_, qd_, start=start, options=options, seed=seed)
+        return orig(pd_, qd_, start=start, options=options, seed=seed, outage=outage)
 
     monkeypatch.setattr(nlp, "solve", solve)
     return label_samples(built.spec, built.ds.branches, [0, 1, 2])
@@ -904,11 +904,11 @@ def _retry_from(monkeypatch, spec, branch: Branch):
     nlp = labelling._context(spec)["acopf"]
     orig = nlp.solve
 
-    def solve(pd_=None, qd_=None, start="flat", options=None, seed=None):
+    def solve(pd_=None, qd_=None, start="flat", options=None, seed=None, outage=None):
         if isinstance(start, str) and start == "flat":
             start = warm_start(None, spec.warm_options, kind="continuation", x=branch.x, lam_x=branch.lam_x,
                                lam_g=branch.lam_g)
-        return orig(pd_, qd_, start=start, options=options, seed=seed)
+        return orig(pd_, qd_, start=start, options=options, seed=seed, outage=outage)
 
     monkeypatch.setattr(nlp, "solve", solve)
 
@@ -946,10 +946,10 @@ def test_retry_on_a_twin_point_is_judged_by_voltages(built, monkeypatch):
     b2 = Branch(index=2, objective=b1.objective, found_by="variant", x=twin.x, lam_x=twin.lam_x, lam_g=twin.lam_g)
     orig = labelling._track
 
-    def track(nlp, branch, pd_, qd_, spec):
+    def track(nlp, branch, pd_, qd_, spec, outage=None):
         if branch.index == 1:  # its continuation "fails over" to the twin's point
-            return orig(nlp, b2, pd_, qd_, spec)[0], "primal"
-        return orig(nlp, branch, pd_, qd_, spec)
+            return orig(nlp, b2, pd_, qd_, spec, outage)[0], "primal"
+        return orig(nlp, branch, pd_, qd_, spec, outage)
 
     monkeypatch.setattr(labelling, "_track", track)
     smp, sol = label_samples(built.spec, [b0, b1, b2], [0, 1])
@@ -1038,8 +1038,8 @@ def test_every_sample_infeasible(built, cache_copy, monkeypatch):
         p.unlink()
     nlp = labelling._context(built.spec)["acopf"]
     orig = nlp.solve
-    monkeypatch.setattr(nlp, "solve", lambda pd_=None, qd_=None, start="flat", options=None, seed=None:
-                        orig(pd_, qd_, start=start, options=dict(options or {}, max_iter=1), seed=seed))
+    monkeypatch.setattr(nlp, "solve", lambda pd_=None, qd_=None, start="flat", options=None, seed=None, outage=None:
+                        orig(pd_, qd_, start=start, options=dict(options or {}, max_iter=1), seed=seed, outage=outage))
     with pytest.raises(DatasetError) as exc:
         build_dataset(built.spec, cache_dir=cache, n_jobs=1, progress=False)
     msg = str(exc.value)

@@ -34,27 +34,27 @@ def cache_dir(tmp_path_factory):
 
 def _cfg(cache_dir, *extra):
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose("config", overrides=["method=nearest_neighbour", "case=22", "data.n_samples=100",
+        return compose("config", overrides=["method=knn", "case=22", "data.n_samples=100",
                                             "data.certificate=false", "tracking.enabled=false",
                                             f"data.cache_dir={cache_dir}", "parallel.n_jobs=1", "progress=false",
                                             *extra])
 
 
 @pytest.mark.slow  # 3.4 s: in make test-slow (make test under 3 minutes on a 2.0 GHz machine)
-def test_nearest_neighbour_starts_from_the_closest_training_label(nn_plugin, cache_dir, tmp_path, monkeypatch):
+def test_knn_starts_from_the_closest_training_label(nn_plugin, cache_dir, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(nn_plugin))
     m = run(_cfg(cache_dir), tmp_path / "k1", progress=False)
     assert m["n_test"] == 10 and m["train_k"] == 1.0
     assert m["convergence_rate"] == 1.0 and m["global_rate"] == 1.0  # global labels (local_frac 0)
     assert m["ipopt_iter_median"] < m["flat_ipopt_iter_median"]  # a neighbouring optimum beats the flat start
     df = pd.read_parquet(tmp_path / "k1" / "instances.parquet")
-    assert (df.start_kind == "nearest_neighbour").all() and not df.fallback.any()
+    assert (df.start_kind == "knn").all() and not df.fallback.any()
     m3 = run(_cfg(cache_dir, "method.params.k=3", "method.params.start=near"), tmp_path / "k3", progress=False)
     assert m3["train_k"] == 3.0 and math.isfinite(m3["cost_ratio_mean"])
     assert json.loads(pd.read_parquet(tmp_path / "k3" / "instances.parquet").start_options.iloc[0])["mu_init"] == 1e-4
 
 
-def test_nearest_neighbour_follows_local_labels(nn_plugin, cache_dir, tmp_path, monkeypatch):
+def test_knn_follows_local_labels(nn_plugin, cache_dir, tmp_path, monkeypatch):
     """With every training label local, the closest label is a local optimum, and IPOPT stays there:
     the baseline a label-robust method has to beat."""
     monkeypatch.syspath_prepend(str(nn_plugin))
@@ -70,9 +70,9 @@ def _sh(cmd, cwd, env, timeout=1200):
 @pytest.mark.slow
 def test_the_example_plugin_installed_into_a_fresh_venv(tmp_path):
     """The wheel of acopfbench and the example plugin installed into a fresh venv; from a folder
-    outside the source tree ``acopfbench -m method=nearest_neighbour,lagrangian case=22
+    outside the source tree ``acopfbench -m method=knn,lagrangian case=22
     data.n_samples=200`` finishes both jobs and the plugin's run records its package and version;
-    uninstalled, ``method=nearest_neighbour`` is a clear error listing the known methods (exit 2)."""
+    uninstalled, ``method=knn`` is a clear error listing the known methods (exit 2)."""
     venv, src, work = tmp_path / "venv", tmp_path / "src", tmp_path / "elsewhere"
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".venv", "runs", ".git", "build", "*.egg-info",
                                                              "__pycache__", ".pytest_cache"))
@@ -91,7 +91,7 @@ def test_the_example_plugin_installed_into_a_fresh_venv(tmp_path):
         out = _sh([py, *step], tmp_path, env)
         assert out.returncode == 0, out.stderr[-3000:]
     cli = str(venv / "bin" / "acopfbench")
-    out = _sh([cli, "-m", "method=nearest_neighbour,lagrangian", "case=22", "data.n_samples=200"], work, env)
+    out = _sh([cli, "-m", "method=knn,lagrangian", "case=22", "data.n_samples=200"], work, env)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "2 of 2 jobs finished" in out.stdout, out.stdout[-3000:]
     read = ("import json; from mlflow.tracking import MlflowClient as C; c = C('sqlite:///runs/mlflow.db'); "
@@ -99,11 +99,11 @@ def test_the_example_plugin_installed_into_a_fresh_venv(tmp_path):
             "[r.info.status, r.data.params['method_package'], r.data.params['method_package_version']] "
             "for r in c.search_runs([e.experiment_id]) if 'method' in r.data.params}))")
     got = json.loads(_sh([py, "-c", read], work, env).stdout)
-    assert got == {"nearest_neighbour": ["FINISHED", "acopfbench-nn", "0.1.0"],
+    assert got == {"knn": ["FINISHED", "acopfbench-nn", "0.1.0"],
                    "lagrangian": ["FINISHED", "acopfbench", "0.1.0"]}
     assert _sh([py, "-m", "pip", "uninstall", "--quiet", "-y", "acopfbench-nn"], work, env).returncode == 0
-    out = _sh([cli, "method=nearest_neighbour", "case=22"], work, env)
+    out = _sh([cli, "method=knn", "case=22"], work, env)
     assert out.returncode == 2
     line = out.stderr.strip().splitlines()
-    assert len(line) == 1 and "unknown method 'nearest_neighbour'; known methods: baker2020" in line[0], out.stderr
+    assert len(line) == 1 and "unknown method 'knn'; known methods: baker2020" in line[0], out.stderr
     assert np.all([m in line[0] for m in ("label_free", "lagrangian", "flat")])

@@ -139,9 +139,10 @@ def test_the_parquet_schema_the_card_and_its_features_agree(export22):
         for p in files:
             on_disk[p.name.split("-")[0]] = on_disk.get(p.name.split("-")[0], 0) + pq.read_metadata(p).num_rows
         assert rows == on_disk, table
-        for df in configs[table]["data_files"]:
+    for config in configs.values():  # the three tables' configs and the graph view's (graph_<type>)
+        for df in config["data_files"]:
             covered |= {p.relative_to(folder).as_posix() for p in folder.glob(df["path"])}
-    assert covered == {f for f in _files(folder) if f.endswith(".parquet")}
+    assert covered == {f for f in _files(folder) if f.endswith(".parquet") and pq.read_metadata(folder / f).num_rows}
 
 
 def test_arrays_have_fixed_length_and_a_missing_state_is_nan_padded():

@@ -35,24 +35,24 @@ def nn_on_path(nn_plugin, monkeypatch):
 
 
 def test_an_installed_plugin_is_found_with_its_package_and_version(nn_on_path):
-    p = plugins.plugin_methods()["nearest_neighbour"]
+    p = plugins.plugin_methods()["knn"]
     assert (p.package, p.version, p.value) == ("acopfbench-nn", "0.1.0", "acopfbench_nn.method:NearestNeighbour")
     assert plugins.config_package(p) == "acopfbench_nn.conf"
     assert "pkg://acopfbench_nn.conf" in plugins.plugin_search_paths()
-    assert methods.known_methods()["nearest_neighbour"] == "plugin acopfbench-nn 0.1.0"
-    assert methods.method_origin("nearest_neighbour") == ("acopfbench-nn", "0.1.0")
+    assert methods.known_methods()["knn"] == "plugin acopfbench-nn 0.1.0"
+    assert methods.method_origin("knn") == ("acopfbench-nn", "0.1.0")
     assert methods.method_origin("lagrangian")[0] == "acopfbench"
 
 
 def test_get_method_imports_the_plugins_class(nn_on_path):
-    cls = methods.get_method("nearest_neighbour")
+    cls = methods.get_method("knn")
     assert issubclass(cls, methods.Method) and cls.__module__ == "acopfbench_nn.method"
 
 
 def test_the_plugins_config_composes_through_the_search_path(nn_on_path):
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["method=nearest_neighbour", "method.params.k=3"])
-    assert cfg.method.name == "nearest_neighbour" and dict(cfg.method.params) == {"k": 3, "start": "primal"}
+        cfg = compose("config", overrides=["method=knn", "method.params.k=3"])
+    assert cfg.method.name == "knn" and dict(cfg.method.params) == {"k": 3, "start": "primal"}
 
 
 def test_the_search_path_is_left_alone_for_other_hydra_apps(nn_on_path, tmp_path):
@@ -76,7 +76,7 @@ def test_unknown_method_names_the_known_ones_and_the_plugins(nn_on_path):
     msg = str(ei.value)
     assert isinstance(ei.value, InputError)
     assert msg.startswith("unknown method 'nope'; known methods: baker2020, default, flat")
-    assert "label_free" in msg and msg.endswith("from plugins: nearest_neighbour (plugin acopfbench-nn 0.1.0)")
+    assert "label_free" in msg and msg.endswith("from plugins: knn (plugin acopfbench-nn 0.1.0)")
 
 
 def test_a_plugin_that_cannot_be_imported_is_an_input_error(tmp_path, monkeypatch):

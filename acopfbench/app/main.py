@@ -70,6 +70,7 @@ def main(cfg: DictConfig):
     from hydra.types import RunMode
 
     from acopfbench.app.settings import check_run_config
+    from acopfbench.bench.settings import check_method_topology
 
     job_started()
     hc = HydraConfig.get()
@@ -78,6 +79,7 @@ def main(cfg: DictConfig):
 
     def check() -> None:  # every key and value, before the network is read or a dataset built
         check_run_config(cfg)
+        check_method_topology(cfg)  # a method that cannot run on the dataset's topology (data/topology=n-1)
         _check_grid_run(cfg, list(hc.overrides.task), multirun)
         _adopt_source(cfg, list(hc.overrides.task))
 

@@ -64,6 +64,9 @@ class DataConfig:
     # dataset's own split (acopfbench/bench/run_data.py, ood_spec).  Any, not a dict type:
     # OmegaConf cannot merge a mapping into a None-valued Optional[Dict] node
     test_sampler: Any = None
+    # the topology of each sample (conf/data/topology/, acopfbench/data/topology.py): fixed (the
+    # default) | n-1 (one branch out per sample) | n-1-gen (one generator out), checked by its class
+    topology: dict[str, Any] = field(default_factory=dict)  # filled by the data/topology group (fixed)
     # None: continuation labelling (uniform_per_bus) or every start, 0 random (the wide samplers); k: every start, k random
     random_starts: Optional[int] = None
     seed: int = 0

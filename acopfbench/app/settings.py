@@ -9,7 +9,8 @@ is refused here, with the nearest known key named.  Free-form values a user want
 its MLflow params, never read by the code.  The other mappings whose keys are free by design:
 ``solver.ipopt`` (IPOPT's options, checked against IPOPT itself), ``method`` (the method's
 parameters, checked by its class: :func:`acopfbench.learning.method_params.check_method`),
-``data.sampler`` and ``data.test_sampler`` (checked by the sampler's class), ``case_defaults``
+``data.sampler`` and ``data.test_sampler`` (checked by the sampler's class), ``data.topology``
+(checked by the topology's class), ``case_defaults``
 (network names) and ``grid`` (an experiment's jobs).
 """
 
@@ -24,7 +25,7 @@ from acopfbench.core.errors import ConfigError
 
 #: Config paths whose keys no schema fixes (see the module docstring).
 FREE_FORM = ("extra", "solver.ipopt", "case_defaults", "grid", "hydra", "data.sampler", "data.test_sampler",
-             "method")
+             "data.topology", "method")
 
 #: Settings that moved: the old key -> the new one (an old key is refused naming the new).
 RENAMED = {"data.variation": "data.sampler.variation"}

@@ -40,8 +40,9 @@ from acopfbench.opf.nlp import NLPBase
 from acopfbench.opf.start import Start
 from acopfbench.learning.methods import Prediction, method_origin
 
-#: the columns of a test row a method's ``predict`` and final step see (the loads, no label)
-INPUT_COLUMNS = ("sample", "pd", "qd")
+#: the columns of a test row a method's ``predict`` and final step see (the loads, no label; where the
+#: dataset's topology varies, also the row's outage: ``br_out``, ``gen_out``, -1 for none)
+INPUT_COLUMNS = ("sample", "pd", "qd", "br_out", "gen_out")
 
 
 def describe(name: str) -> str:

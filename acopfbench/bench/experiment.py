@@ -9,6 +9,13 @@ evaluated on the test loads' own dataset (another load sampler: out of distribut
 :func:`acopfbench.bench.run_data.get_ood_dataset`).  The context then says so: ``test_sampler`` is
 that dataset's sampler content (``kind``, its parameters, ``seed``; None for an in-distribution
 run), ``test_dataset_key`` its key, ``test_dataset_summary`` its counts.
+
+With ``data/topology=n-1`` (or ``n-1-gen``) each sample has one element out
+(:mod:`acopfbench.data.topology`): a method that neither takes the topology nor needs none is
+refused before the network is read (:func:`acopfbench.learning.methods.registry.check_topology`),
+the context's ACOPF takes the statuses as parameters, every test load is solved under its own
+outage, and the context's ``topology`` is the dataset's topology content (``{"kind": "fixed"}``
+for a fixed one).
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from acopfbench.bench.run_data import get_dataset, get_ood_dataset, local_shortf
 from acopfbench.data.trainset import out_of_distribution, training_set
 from acopfbench.bench.harness import evaluate
 from acopfbench.learning.methods import Context, Method, get_method
+from acopfbench.learning.methods.registry import check_topology
 from acopfbench.bench.contract import TimeLimit, calling, check_prediction, describe, inputs_only, method_params, no_ipopt
 from acopfbench.bench.metrics import compute
 from acopfbench.learning.models import History
@@ -76,6 +84,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     name = str(cfg.method.name)
     cls = get_method(name)  # an unknown method or a broken plugin fails before any dataset is built
     params = method_params(cls, name, OmegaConf.to_container(cfg.method, resolve=True))
+    check_topology(cls, name, str((cfg.data.get("topology") or {}).get("name", "fixed")))  # a plugin's class, too
     net = run_network(cfg)
     log.info("network %s: %d buses, %d generators, %d branches%s", net.name, net.n_bus, net.n_gen, net.n_branch,
              f"; modifications {net.modifications}" if net.modifications else "")
@@ -87,8 +96,10 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
     ood = get_ood_dataset(cfg, net, spec, progress=progress)  # None: the test split is the dataset's own
     if ood is not None:
         ts = out_of_distribution(ts, ood[1], keep_infeasible=bool(cfg.data.get("keep_infeasible", False)))
-    ctx = Context(net=net, acopf=ACOPF(net), seed=int(cfg.seed), train=TrainConfig.from_cfg(cfg.model, cfg.seed),
-                  ipopt_options=dict(cfg.solver.ipopt or {}))
+    topology = ds.meta["content"].get("topology") or {"kind": "fixed"}
+    ctx = Context(net=net, acopf=ACOPF(net, outages=topology["kind"] != "fixed"), seed=int(cfg.seed),
+                  train=TrainConfig.from_cfg(cfg.model, cfg.seed), ipopt_options=dict(cfg.solver.ipopt or {}),
+                  topology=str(topology["kind"]))
     method = calling(name, "its constructor", cls, params, ctx)
     method.name = name  # the run's name for it (a plugin's class may not set one)
     info, pred, train_time, predict_wall = fit_predict(method, name, ts, timeout_s=cfg.method.get("timeout_s"))
@@ -108,7 +119,7 @@ def run_job(cfg, run_dir: str | Path, progress: bool | None = None) -> RunOutcom
                "dataset_source": cfg.data.get("source") or "cache", "dataset_summary": summary, "training_set": ts.info,
                "ipopt_options": {**ACOPF_IPOPT_OPTIONS, **ctx.ipopt_options}, "package_version": __version__,
                "n_samples": len(ds.samples), "variation": ds.meta["content"]["sampler"].get("variation"),
-               "sampler": ds.meta["content"]["sampler"],
+               "sampler": ds.meta["content"]["sampler"], "topology": topology,
                "samples_infeasible": int((ds.samples.get("status", pd.Series(dtype=str)) == "infeasible").sum()),
                "samples_multiple_optima": int((ds.samples.n_ok >= 2).sum()),
                **ood_context(ood)}

@@ -6,7 +6,8 @@ NaN or inf replaced by the flat start and counted; see :mod:`acopfbench.learning
 :class:`~acopfbench.learning.methods.base.InstanceRecord`, and the same load is also solved from each paired
 baseline's start (``solver.baselines``: flat and random Gaussian by default; ``default``, IPOPT's
 own start, on request) with the same options, so that speed-ups are paired per load.
-A failed solve keeps its status.
+A failed solve keeps its status.  Where the dataset's topology varies, every solve of a test load,
+the baselines' too, is under that load's outage (its ``br_out``, ``gen_out``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from acopfbench.learning.methods.base import (Context, InstanceRecord, Method, Prediction, baseline_start,
-                                              paired_random_start, solve_columns)
+                                              outage_of, paired_random_start, solve_columns)
 from acopfbench.bench.contract import calling, describe, inputs_only
 from acopfbench.core.errors import MethodContractError
 from acopfbench.core.progress import Progress, emit_metrics
@@ -59,7 +60,7 @@ def evaluate(method: Method, test: pd.DataFrame, ctx: Context, pred: Prediction,
         for b, st in base_starts.items():
             res = out.reuses(st)
             if res is None:
-                res = nlp.solve(r.pd, r.qd, start=st, options=ctx.ipopt_options)
+                res = nlp.solve(r.pd, r.qd, start=st, options=ctx.ipopt_options, outage=outage_of(r))
             rec.update(solve_columns(f"{b}_", res))
         rows.append(rec)
     df = pd.DataFrame(rows)

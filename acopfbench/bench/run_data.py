@@ -20,7 +20,7 @@ import logging
 import re
 from pathlib import Path
 
-from acopfbench.bench.settings import check_size, data_sampler
+from acopfbench.bench.settings import check_size, data_sampler, data_topology
 from acopfbench.data.loadability import resolve
 from acopfbench.data.samplers import UniformPerBus
 from acopfbench.core.errors import ConfigError, DatasetError, InputError
@@ -46,7 +46,8 @@ def case_settings(cfg, net) -> dict:
     sampler = data_sampler(cfg.data, variation=float(defaults.variation))
     test_sampler = data_sampler(cfg.data, variation=float(defaults.variation), which="test_sampler")
     return {"n_samples": int(n), "sampler": sampler, "lagrangian_solve": str(solve),
-            "variation": getattr(sampler, "variation", None), "test_sampler": test_sampler}
+            "variation": getattr(sampler, "variation", None), "test_sampler": test_sampler,
+            "topology": data_topology(cfg.data)}
 
 
 #: Random starts per sample of a wide sampler's dataset where ``data.random_starts`` is null: 0, so
@@ -57,13 +58,16 @@ def case_settings(cfg, net) -> dict:
 WIDE_RANDOM_STARTS = 0
 
 
-def random_starts(cfg, sampler) -> int | None:
-    """``data.random_starts``; where null, None (continuation only) for the paper's sampler and
-    :data:`WIDE_RANDOM_STARTS` for the others, whose loads move far enough for optima to appear."""
+def random_starts(cfg, sampler, topology=None) -> int | None:
+    """``data.random_starts``; where null, None (continuation only) for the paper's sampler on a fixed
+    topology and :data:`WIDE_RANDOM_STARTS` for the others, whose loads (or networks, under an
+    outage) move far enough for optima to appear, so every sample is labelled from every start and
+    has its ``status`` (ok, infeasible, failed)."""
     k = cfg.data.get("random_starts")
     if k is not None:
         return int(k)
-    return None if isinstance(sampler, UniformPerBus) else WIDE_RANDOM_STARTS
+    fixed = topology is None or not topology.varies
+    return None if isinstance(sampler, UniformPerBus) and fixed else WIDE_RANDOM_STARTS
 
 
 def local_shortfall(cfg, ds) -> str:
@@ -97,6 +101,11 @@ def dataset_spec(cfg, net) -> DatasetSpec:
     for v in method_needs(cfg).get("lagrangian_variants", ()):
         if v not in variants:
             variants.append(v)  # the targets this method trains on (cached per variant, computed on demand)
+    topology = s["topology"]
+    if topology.varies and variants:
+        log.info("data.topology=%s: no Lagrangian targets (%s): the partial Lagrangian takes no topology yet",
+                 topology.name, ", ".join(variants))
+        variants = []
     from acopfbench.data.dataset import default_cache_dir
     sampler, solved = resolve(s["sampler"], net, cache_dir=cfg.data.cache_dir or default_cache_dir())
     if solved:
@@ -105,7 +114,8 @@ def dataset_spec(cfg, net) -> DatasetSpec:
     return DatasetSpec(net=net, n_samples=s["n_samples"], sampler=sampler, seed=int(cfg.data.seed),
                        lagrangian_variants=tuple(variants), certificate=cfg.data.certificate,
                        discovery=disc, shard_size=int(cfg.data.shard_size),
-                       lagrangian_solve=s["lagrangian_solve"], random_starts=random_starts(cfg, sampler))
+                       lagrangian_solve=s["lagrangian_solve"], random_starts=random_starts(cfg, sampler, topology),
+                       topology=topology)
 
 
 #: The test loads of ``data.test_sampler`` are drawn with seed ``data.seed + OOD_SEED_OFFSET``, a
@@ -134,7 +144,7 @@ def ood_spec(cfg, net, spec: DatasetSpec | None = None) -> DatasetSpec | None:
                  len(solved["trials"]))
     return dataclasses.replace(spec, sampler=sampler, seed=spec.seed + OOD_SEED_OFFSET,
                                n_samples=int(round(float(cfg.data.test_frac) * s["n_samples"])),
-                               lagrangian_variants=(), random_starts=random_starts(cfg, sampler))
+                               lagrangian_variants=(), random_starts=random_starts(cfg, sampler, spec.topology))
 
 
 #: ``data.*`` settings whose default (null) means "the case's default": set whenever not null.
@@ -175,6 +185,7 @@ def _folder_settings(info: dict) -> dict:
            "data.seed": int(sampler["seed"]), "data.certificate": content.get("certificate"),
            "data.random_starts": (content.get("label_starts") or {}).get("random"),
            "data.shard_size": int(content["shard_size"]),
+           "data.topology": {"name": str((content.get("topology") or {}).get("kind", "fixed"))},
            "data.discovery": dataclasses.asdict(DiscoverySettings.from_dict(content.get("discovery") or {}))}
     if len(solves) == 1:
         out["data.lagrangian_solve"] = solves.pop()
@@ -208,6 +219,8 @@ def _run_value(cfg, key: str, folder_value=None):
         return dataclasses.asdict(DiscoverySettings.from_dict(dict(value)))
     if key == "data.certificate":
         return certificate_choice(value)
+    if key == "data.topology":
+        return {"name": data_topology(cfg.data).name}
     return value
 
 

@@ -99,15 +99,32 @@ def data_sampler(data, variation: float | None = None, which: str = "sampler"):
     return make_sampler(d, key=f"data.{which}")
 
 
+def data_topology(data):
+    """The checked topology of ``data.topology`` (:func:`acopfbench.data.topology.make_topology`;
+    absent or null: ``fixed``), each refusal naming ``data.topology.<key>``."""
+    from omegaconf import OmegaConf
+
+    from acopfbench.data.topology import make_topology
+    node = data.get("topology")
+    d = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+    if isinstance(d, str):
+        d = {"name": d}  # a name alone: that topology (data.topology=n-1 where the group is not used)
+    if d is not None and not isinstance(d, dict):
+        raise ConfigError(f"data.topology={d!r}: expected a topology mapping (data/topology=fixed|n-1|n-1-gen)")
+    return make_topology(d)
+
+
 def check_data_settings(data) -> float:
     """The ``data`` group: ``n_samples`` (None or >= 1), the load sampler and the test loads' one
-    (``test_sampler``, None or a sampler: its class's checks), ``random_starts`` (None or >= 0),
+    (``test_sampler``, None or a sampler: its class's checks), the ``topology`` (its class's checks),
+    ``random_starts`` (None or >= 0),
     ``seed`` >= 0, ``test_frac`` in (0, 1), ``local_choice``, the Lagrangian variants, the
     certificate, ``lagrangian_solve``, ``shard_size`` >= 1 and ``discovery``; returns ``test_frac``."""
     from acopfbench.opf.lagrangian import VARIANTS
     checks.integer("data.n_samples", data.n_samples, none_ok=True)  # its lower bound: check_run_settings
     data_sampler(data)
     data_sampler(data, which="test_sampler")
+    data_topology(data)
     checks.integer("data.random_starts", data.get("random_starts"), lo=0, none_ok=True)
     checks.integer("data.seed", data.seed, lo=0)
     tf = check_test_frac(data.test_frac)
@@ -121,6 +138,20 @@ def check_data_settings(data) -> float:
     check_count("data.shard_size", data.shard_size)
     DiscoverySettings.from_dict(dict(data.discovery))
     return tf
+
+
+def check_method_topology(cfg) -> None:
+    """A method that neither takes the topology nor needs none (its class's ``takes_topology``,
+    ``topology_agnostic``: :func:`acopfbench.learning.methods.registry.check_topology`) refused
+    on a dataset whose topology varies (``data/topology=n-1``), in one line; a plugin's class is
+    imported only where the topology varies.  A run's check (the ``acopfbench`` entry point's
+    settings pass, then :func:`acopfbench.bench.experiment.run_job`), not the dataset tools' (they
+    run no method)."""
+    topology = data_topology(cfg.data)
+    if not topology.varies:
+        return
+    from acopfbench.learning.methods.registry import check_topology, get_method
+    check_topology(get_method(str(cfg.method.name)), str(cfg.method.name), topology.name)
 
 
 def check_run_values(cfg) -> None:

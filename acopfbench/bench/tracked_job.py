@@ -87,15 +87,20 @@ def config_hash(cfg) -> str:
 #: config's digest and of the MLflow params while null, so the runs made before them keep both.
 NULL_UNCHANGED = ("data.test_sampler",)
 
+#: Settings whose default value (not null) is what every run did before they existed: left out of
+#: the digest and the params while at that value, for the same reason.
+DEFAULT_UNCHANGED = {"data.topology": {"name": "fixed"}}
+
 
 def _drop_null_unchanged(c: dict) -> dict:
-    """``c`` (a resolved config, nested) without the :data:`NULL_UNCHANGED` keys that are null."""
-    for key in NULL_UNCHANGED:
+    """``c`` (a resolved config, nested) without the :data:`NULL_UNCHANGED` keys that are null and
+    the :data:`DEFAULT_UNCHANGED` keys at their default."""
+    for key, default in [*((k, None) for k in NULL_UNCHANGED), *DEFAULT_UNCHANGED.items()]:
         node, leaf = key.rsplit(".", 1)
         parent = c
         for part in node.split("."):
             parent = parent.get(part) if isinstance(parent, dict) else None
-        if isinstance(parent, dict) and leaf in parent and parent[leaf] is None:
+        if isinstance(parent, dict) and leaf in parent and parent[leaf] == default:
             del parent[leaf]
     return c
 
@@ -221,7 +226,7 @@ def _finished(job: _Job, name: str, run_dir: Path, cfg, outcome) -> None:
                    "sampler": ctx["sampler"]["kind"], "samples_infeasible": ctx["samples_infeasible"],
                    "samples_multiple_optima": ctx["samples_multiple_optima"],
                    **{f"sampler.{k}": v for k, v in ctx["sampler"].items() if k != "kind"},
-                   **ood_params(ctx),
+                   **topology_params(ctx), **ood_params(ctx),
                    **{f"ipopt.{k}": v for k, v in ctx["ipopt_options"].items()}})
     tr.set_tag("network", ctx["case"])
     tr.log_metrics(metrics)
@@ -231,6 +236,16 @@ def _finished(job: _Job, name: str, run_dir: Path, cfg, outcome) -> None:
                                                    if isinstance(v, float)))
     shown = ", ".join(f"{k}={metrics[k]:.4g}" for k in SHOWN if isinstance(metrics.get(k), float))
     print(f"[acopfbench] {name}: {shown}  ->  {run_dir}")
+
+
+def topology_params(ctx: dict) -> dict:
+    """The run's topology params: ``topology`` (``fixed``, ``n-1``, ``n-1-gen``) and, where it
+    varies, ``topology.element`` and ``topology.n_eligible`` (the elements it may take out)."""
+    t = ctx.get("topology") or {"kind": "fixed"}
+    out = {"topology": t["kind"]}
+    if t["kind"] != "fixed":
+        out.update({"topology.element": t.get("element"), "topology.n_eligible": len(t.get("eligible") or [])})
+    return out
 
 
 def ood_params(ctx: dict) -> dict:

@@ -4,12 +4,12 @@ plugin's Hydra configs are.
 A package registers a method by an entry point in its ``pyproject.toml``::
 
     [project.entry-points."acopfbench.methods"]
-    nearest_neighbour = "acopfbench_nn.method:NearestNeighbour"
+    knn = "acopfbench_nn.method:NearestNeighbour"
 
-The entry point's name is the method's name (``method=nearest_neighbour``); its value is the
+The entry point's name is the method's name (``method=knn``); its value is the
 :class:`~acopfbench.learning.methods.base.Method` subclass.  The plugin's configs live in the
 subpackage ``conf`` of the entry point's top-level package (``acopfbench_nn/conf/method/
-nearest_neighbour.yaml``), put on Hydra's search path as ``pkg://acopfbench_nn.conf`` by the
+knn.yaml``), put on Hydra's search path as ``pkg://acopfbench_nn.conf`` by the
 search-path plugin ``hydra_plugins/acopfbench_methods``.  Reading the entry points imports nothing
 of the plugin: only :func:`config_package` imports its top-level package (to find ``conf``), and only
 :func:`acopfbench.learning.methods.get_method` imports the method's class.

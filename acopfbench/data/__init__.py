@@ -1,6 +1,7 @@
-"""Labelled datasets: what defines one (the spec and its cache keys), the labels of each sampled load,
-the verified cache folder, the build driver, the training sets drawn from a dataset, and its export
-as a self-contained folder (schema, splits, card, Croissant, label checks) and reading one back.
+"""Labelled datasets: what defines one (the spec and its cache keys, the samples' topology), the
+labels of each sampled load, the verified cache folder, the build driver, the training sets drawn
+from a dataset, and its export as a self-contained folder (schema, splits, card, Croissant, label
+checks) and reading one back.
 
 May import: ``core``, ``grid``, ``opf``, ``certify``, ``discovery``.  Public names (imported on first use): see :data:`__all__`.
 """
@@ -9,6 +10,7 @@ from acopfbench.core.lazy import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
     'spec': ['DatasetSpec'],
+    'topology': ['Topology', 'TOPOLOGIES', 'make_topology'],
     'dataset': ['LabelledDataset', 'build_dataset'],
     'labelling': ['Branch', 'sample_loads', 'label_samples'],
     'targets': ['lagrangian_targets'],

@@ -3,9 +3,10 @@ and ``datasets`` read (licence, pretty name, tags, task categories, size, ``conf
 split, ``dataset_info`` with the features), and the Markdown body: contents, the summary table
 (checked by ``check_labels.py``), the splits and the pandas recipe that rebuilds a training set,
 the schema (every column's type, shape, unit and meaning, from :mod:`acopfbench.data.columns`), the
-index layout and sign conventions, provenance, licence, version with changelog and errata, and a
-citation.  Everything comes from the export's ``dataset.json`` (``info``), so the card and the
-machine-readable record cannot differ."""
+index layout and sign conventions, the graph view (``graph/*.parquet`` and ``load_graphs.py``), the
+conventions where this dataset and OPFData / PowerModels differ, provenance, licence, version with
+changelog and errata, and a citation.  Everything comes from the export's ``dataset.json``
+(``info``), so the card and the machine-readable record cannot differ."""
 
 from __future__ import annotations
 
@@ -15,13 +16,24 @@ import yaml
 
 from acopfbench.data.check_labels import summary_markdown
 from acopfbench.data.columns import BRANCH_SPLIT, FORMAT_VERSION, SPLITS, TABLES
+from acopfbench.data.conventions import conventions_section
+from acopfbench.data.graph import graph_columns, graph_section
 
 #: The export format's versions and what each changed (the card's changelog).
 CHANGELOG = {"1.0.0": "First export format: samples, solutions and branches tables per split, fixed-length "
-                      "arrays, Arrow field metadata, data card, Croissant, SHA256SUMS, check_labels.py."}
+                      "arrays, Arrow field metadata, data card, Croissant, SHA256SUMS, check_labels.py.",
+             "1.1.0": "samples.status and samples.n_optima; load_profile.csv for a dataset of the profile sampler.",
+             "1.2.0": "The graph view: graph/<type>.parquet (OPFDataset's node, edge and link types; the branches' "
+                      "admittances, PowerModels' angle limits and the limits enforced) and load_graphs.py (HeteroData "
+                      "without acopfbench), recorded in dataset.json (graph); croissant.json: the splits record set "
+                      "(cr:Split, the alias val), a record set per graph table, the responsible-AI (rai:) fields; "
+                      "the card's Graph view and Conventions and differences. The three tables' columns unchanged."}
 
 #: Errors found in datasets already published, by format version (none so far).
 ERRATA: dict[str, str] = {}
+
+#: The one split of the graph view's configs (the topology every sample shares).
+GRAPH_SPLIT = "topology"
 
 TAGS = ["power-systems", "optimal-power-flow", "acopf", "local-optima", "lmp", "certified-optimality", "tabular"]
 
@@ -34,8 +46,9 @@ def _size_category(n: int) -> str:
 
 
 def front_matter(info: dict, features: dict, files: dict) -> dict:
-    """The YAML header: ``configs`` (one per table, its splits' file globs) and ``dataset_info``
-    (features, rows and bytes per split) for the splits that have files."""
+    """The YAML header: ``configs`` (one per table, its splits' file globs; one per graph table
+    with rows, ``graph_<type>``, its one split ``topology``) and ``dataset_info`` (features, rows and bytes per
+    split) for the splits that have files."""
     configs, infos = [], []
     for table in TABLES:
         splits = [s for s in (SPLITS if table != "branches" else (BRANCH_SPLIT,)) if info["counts"][table].get(s)]
@@ -47,6 +60,15 @@ def front_matter(info: dict, features: dict, files: dict) -> dict:
                                   "num_examples": info["counts"][table][s]} for s in splits],
                       "download_size": sum(size.values()),
                       "dataset_size": sum(info["arrow_bytes"][table].values())})
+    graph = info.get("graph") or {}
+    for t, path in graph.get("files", {}).items():  # the graph view's tables: one split, "topology"
+        if not graph["rows"][t]:
+            continue  # datasets cannot read a Parquet file of no rows (load_graphs.py and pyarrow can)
+        configs.append({"config_name": f"graph_{t}", "data_files": [{"split": GRAPH_SPLIT, "path": path}]})
+        infos.append({"config_name": f"graph_{t}", "features": [c.feature({}) for c in graph_columns(t)],
+                      "splits": [{"name": GRAPH_SPLIT, "num_bytes": graph["arrow_bytes"][t],
+                                  "num_examples": graph["rows"][t]}],
+                      "download_size": files[path]["bytes"], "dataset_size": graph["arrow_bytes"][t]})
     return {"license": info["license"]["id"], "pretty_name": info["pretty_name"], "tags": TAGS,
             "task_categories": ["tabular-regression", "graph-ml"],
             "size_categories": [_size_category(info["counts"]["samples_total"])],
@@ -98,7 +120,7 @@ labels, each proved suboptimal, and the global label carries a lower bound from 
 iterations and time (failed and merged ones too), with the full primal point and every multiplier (`lam_p` gives
 the LMPs) and the minimiser of the partial Lagrangian at those multipliers (the targets of the Lagrangian method).
 
-Static Parquet with this card; no loading script:
+Static Parquet with this card (no Hugging Face loading script):
 
 ```python
 import datasets, pandas as pd
@@ -106,7 +128,10 @@ sol = datasets.load_dataset("path/to/this/folder", "solutions")        # train /
 smp = pd.read_parquet("samples/train-00000-of-{info['files_per_split']['samples'].get('train', 1):05d}.parquet")
 ```
 
-`python check_labels.py` (pandas only) checks the label semantics and the summary below from the rows."""
+`python check_labels.py` (pandas only) checks the label semantics and the summary below from the rows.
+`python load_graphs.py --split val` builds PyTorch Geometric graphs ([Graph view](#graph-view)). To read the
+records through `croissant.json`: `pip install "mlcroissant[parquet]"`, then
+`mlcroissant.Dataset(jsonld="croissant.json").records("solutions")`."""
 
 
 def contents(info: dict, files: dict) -> str:
@@ -280,6 +305,7 @@ def write_card(info: dict, columns: dict, features: dict, files: dict, summary_r
     head = yaml.safe_dump(front_matter(info, features, files), sort_keys=False, default_flow_style=False, width=1000)
     summary = "## Summary\n\n" + summary_markdown(summary_rows)
     body = [intro(info), contents(info, files), summary, splits_section(info), recipe_section(info),
-            schema_section(columns, info["dims"]), layout_section(info), provenance_section(info),
+            schema_section(columns, info["dims"]), layout_section(info),
+            *([graph_section(info)] if info.get("graph") else []), conventions_section(info), provenance_section(info),
             license_section(info), version_section(info), checking_section(), citation_section(info)]
     return "---\n" + head + "---\n\n" + "\n\n".join(body) + "\n"

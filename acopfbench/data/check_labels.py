@@ -3,13 +3,13 @@
 Shipped in every exported folder (``python check_labels.py`` there, or ``python check_labels.py
 FOLDER [--sha256 DIGEST]``); needs only pandas (with a Parquet engine, pyarrow).  It checks:
 
-1. the files (:func:`check_files`): ``SHA256SUMS`` lists every file but itself, inside the folder
-   (no absolute path, no ``..``, no symbolic link out of it), and every file has its listed SHA-256;
-   with ``--sha256``, ``SHA256SUMS`` itself has that SHA-256 (the digest the exporter printed, given
-   by a channel you trust); the digests ``dataset.json`` (``data_files``, ``network``),
-   ``croissant.json`` and the card's contents (``README.md``) record agree with ``SHA256SUMS``;
-   every Parquet file has the rows ``dataset.json`` records, each split its rows (``counts``) and
-   its files (``files_per_split``);
+1. the files (:func:`check_files`): ``SHA256SUMS`` lists every file but itself (and the scripts'
+   bytecode), inside the folder (no absolute path, no ``..``, no symbolic link out of it), and every
+   file has its listed SHA-256; with ``--sha256``, ``SHA256SUMS`` itself has that SHA-256 (the digest
+   the exporter printed, given by a channel you trust); the digests ``dataset.json`` (``data_files``,
+   ``network``), ``croissant.json`` and the card's contents (``README.md``) record agree with
+   ``SHA256SUMS``; every Parquet file has the rows ``dataset.json`` records, each split its rows
+   (``counts``) and files (``files_per_split``), the graph view its files and rows (``graph``);
 2. at most one global label per sample, and the samples table agrees with it (``global_branch``,
    ``f_global``);
 3. every local label is proved suboptimal: its objective is above its sample's global objective
@@ -44,13 +44,11 @@ SPLITS = ("train", "validation", "test", "no_global")
 STATUSES = ("ok", "infeasible", "failed")  # a sample's status (labelled from every start)
 RTOL = 1e-9
 
-
-#: The columns the label checks read, per table.
+#: The columns the label checks read, per table, and the Parquet tables of an export.
 REQUIRED = {"samples": ("sample", "split", "global_branch", "f_global"),
             "solutions": ("sample", "branch", "split", "label", "objective", "status"),
             "branches": ("branch", "objective")}
-
-TABLES = tuple(REQUIRED)  # the Parquet tables of an export
+TABLES = tuple(REQUIRED)
 
 
 class CheckStop(Exception):
@@ -71,9 +69,7 @@ def read_table(root: Path, table: str) -> pd.DataFrame:
         missing = [c for c in REQUIRED.get(table, ()) if c not in df.columns]
         if missing:
             raise CheckStop(f"{name}: no column {missing[0]!r}")
-        df["at_file"] = name
-        df["at_row"] = range(len(df))
-        parts.append(df)
+        parts.append(df.assign(at_file=name, at_row=range(len(df))))
     if not parts:
         raise CheckStop(f"{table}/: no Parquet files")
     return pd.concat(parts, ignore_index=True)
@@ -105,8 +101,7 @@ def summary(samples: pd.DataFrame, solutions: pd.DataFrame, branches: pd.DataFra
 
 def summary_markdown(rows: list[tuple[str, str]]) -> str:
     """The summary as the card's Markdown table, between its two marker comments."""
-    lines = [SUMMARY_BEGIN, "", "| quantity | value |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in rows]
+    lines = [SUMMARY_BEGIN, "", "| quantity | value |", "|---|---|", *(f"| {k} | {v} |" for k, v in rows)]
     return "\n".join(lines + ["", SUMMARY_END])
 
 
@@ -119,6 +114,8 @@ def card_summary(readme: str) -> list[tuple[str, str]]:
     return [(c[0], c[1]) for c in cells[2:] if len(c) == 2]
 
 
+#: Python's bytecode of the shipped scripts (written where one imports them): not part of the export, allowed.
+BYTECODE = re.compile(r"^__pycache__/(check_labels|load_graphs)\.[\w.-]+\.pyc$")
 _SUMS_LINE = re.compile(r"^([0-9a-fA-F]{64}) [ *](.+)$")
 
 
@@ -204,7 +201,8 @@ def check_files(root: Path, sha256: str | None = None) -> list[str]:
         raise CheckStop("not a folder")
     listed = read_sums(root, sha256)
     present = folder_entries(root)
-    out = [f"{name}: not listed in SHA256SUMS" for name in present if name != "SHA256SUMS" and name not in listed]
+    out = [f"{name}: not listed in SHA256SUMS" for name in present
+           if name != "SHA256SUMS" and name not in listed and not BYTECODE.match(name)]
     for name, digest in sorted(listed.items()):
         path = root / name
         if not path.is_file():
@@ -226,8 +224,7 @@ def check_files(root: Path, sha256: str | None = None) -> list[str]:
         out.append(f"dataset.json: its network file {net_file} is not listed in SHA256SUMS")
     elif net.get("sha256") != listed[net_file]:
         out.append(f"{net_file}: SHA-256 differs between dataset.json (network) and SHA256SUMS")
-    records = info.get("data_files")  # absent in exports made before it was recorded
-    records = records if isinstance(records, dict) else {}
+    records = info["data_files"] if isinstance(info.get("data_files"), dict) else {}  # absent in old exports
     if records:
         out += _against(listed, parquet, {n: (r or {}).get("sha256") for n, r in records.items()},
                         "dataset.json (data_files)")
@@ -258,9 +255,9 @@ def _against(listed: dict, required: list[str], digests: dict, what: str, n: int
 
 
 def _check_layout(root: Path, info: dict, parquet: list[str], records: dict) -> list[str]:
-    """Every Parquet file has the rows ``dataset.json`` records; each table's splits have their
-    recorded rows (``counts``) and files (``files_per_split``: ``<split>-0000k-of-0000N.parquet``)."""
-    out = []
+    """Every Parquet file has the rows ``dataset.json`` records; each table's splits their rows (``counts``) and
+    files (``files_per_split``: ``<split>-0000k-of-0000N.parquet``), the graph view (``graph``) its files and rows."""
+    out, rows_of = [], {}
     per_split: dict[str, dict[str, int]] = {t: {} for t in TABLES}
     for name in parquet:
         try:
@@ -268,7 +265,7 @@ def _check_layout(root: Path, info: dict, parquet: list[str], records: dict) -> 
         except Exception as exc:
             out.append(f"{name}: not a readable Parquet file ({type(exc).__name__})")
             continue
-        rec = records.get(name)
+        rec, rows_of[name] = records.get(name), n
         if isinstance(rec, dict) and "rows" in rec and rec["rows"] != n:
             out.append(f"{name}: {n} rows, dataset.json (data_files) records {rec['rows']}")
         table, _, file = name.partition("/")
@@ -292,7 +289,12 @@ def _check_layout(root: Path, info: dict, parquet: list[str], records: dict) -> 
     for key, value in (("n_samples", info.get("n_samples")), ("counts.samples_total", counts.get("samples_total"))):
         if value != n_samples:
             out.append(f"dataset.json: {key} = {value}, the samples files hold {n_samples} rows")
-    return out
+    graph = info["graph"] if isinstance(info.get("graph"), dict) else {}
+    files, rows = graph.get("files") or {}, graph.get("rows") or {}
+    out += [f"{f}: {rows_of.get(f, 'absent, not')} rows, dataset.json (graph) records {rows.get(t)}"
+            for t, f in sorted(files.items()) if rows_of.get(f) != rows.get(t)]
+    return out + [f"{n}: not a file dataset.json records (graph)" for n in parquet
+                  if n.startswith("graph/") and n not in set(files.values())]
 
 
 def _where(r) -> str:
@@ -386,10 +388,8 @@ def main(argv: list[str] | None = None) -> int:
     except CheckStop as exc:
         print(f"check_labels: {root.name or root}: {exc}", file=sys.stderr)
         return 1
-    for p in problems:
-        print(p, file=sys.stderr)
     if problems:
-        print(f"check_labels: {len(problems)} problem(s) in {root.name}", file=sys.stderr)
+        print("\n".join([*problems, f"check_labels: {len(problems)} problem(s) in {root.name}"]), file=sys.stderr)
         return 1
     print("ok: " + "; ".join(f"{k} {v}" for k, v in rows))
     return 0

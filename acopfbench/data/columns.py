@@ -26,7 +26,9 @@ from pathlib import Path
 import pyarrow as pa
 
 #: Version of the exported layout and schema (semantic versioning; the card's changelog).
-FORMAT_VERSION = "1.1.0"  # 1.1.0: samples.status, samples.n_optima; load_profile.csv for a profile sampler
+FORMAT_VERSION = "1.2.0"  # 1.1.0: samples.status, samples.n_optima; load_profile.csv for a profile sampler
+# 1.2.0: the graph view (graph/<type>.parquet, load_graphs.py; dataset.json "graph"), Croissant's splits
+# record set and responsible-AI fields, the card's "Graph view" and "Conventions and differences"
 
 TABLES = ("samples", "solutions", "branches")
 
@@ -87,6 +89,9 @@ def _read_tables() -> dict[str, tuple[Column, ...]]:
 _TABLES = _read_tables()
 SAMPLES, CERTIFICATE, LEGACY_CERTIFICATE = _TABLES["samples"], _TABLES["certificate"], _TABLES["legacy_certificate"]
 SOLUTIONS, SOLUTION_BOUNDS, BRANCHES = _TABLES["solutions"], _TABLES["solution_bounds"], _TABLES["branches"]
+#: The graph view's tables as ``columns.toml`` gives them (``graph_<name>``), composed per file by
+#: :func:`acopfbench.data.graph.graph_columns`.
+GRAPH = {name.removeprefix("graph_"): cols for name, cols in _TABLES.items() if name.startswith("graph_")}
 
 def variant_columns(v: str) -> tuple[Column, ...]:
     """The partial-Lagrangian target columns of variant ``v`` (``lag_<v>_*``)."""

@@ -41,8 +41,9 @@ Pipeline for one network:
    :class:`~acopfbench.core.errors.CacheIntegrityError`.  A build holds the folder's lock, so two builds
    of one dataset run one after the other and a rerun resumes at the first missing shard.  The key
    hashes everything that changes the content (network, sampler, solver options, relaxation,
-   discovery settings, schema and package version); the dataset size is not part of it, so a
-   larger dataset reuses the shards of a smaller one.
+   discovery settings, schema and package version, and a topology other than ``fixed``: one
+   branch or generator out per sample, :mod:`acopfbench.data.topology`); the dataset size is not
+   part of it, so a larger dataset reuses the shards of a smaller one.
 6. **Parallel**: shards are labelled by one process per core through joblib (one IPOPT each,
    one thread each, :mod:`acopfbench.core.threads`), or on a Dask cluster through joblib's dask backend
    (``backend="dask"``, ``scheduler_address``).  The shards of an incomplete last round (19
@@ -197,6 +198,8 @@ def repair_command(spec: DatasetSpec, cache_dir: Path) -> str:
     parts += [f"data/sampler={smp.name}"] if smp.name != "uniform_per_bus" else []
     parts += [f"data.sampler.{k}={json.dumps(v).replace(' ', '') if not isinstance(v, str) else v}"
               for k, v in smp.params().items() if v is not None]
+    if spec.sample_topology.varies:
+        parts.append(f"data/topology={spec.sample_topology.name}")
     if spec.random_starts is not None:
         parts.append(f"data.random_starts={spec.random_starts}")
     if spec.seed != default.seed:
@@ -349,6 +352,19 @@ def _read_dataset(spec: DatasetSpec, store: DatasetStore, n_shards: int, vkeys: 
     return LabelledDataset(samples=samples, solutions=sols, meta=meta, branches=branches, path=str(store.root))
 
 
+def _topology_meta(spec: DatasetSpec) -> dict:
+    """The meta's ``topology`` entry where the samples' topology varies (nothing for ``fixed``): its
+    name, its sentence for the card, the columns that say each sample's outage and what the
+    certificate is computed on."""
+    t = spec.sample_topology
+    if not t.varies:
+        return {}
+    return {"topology": {"name": t.name, "sentence": t.sentence(),
+                         "columns": {"br_out": "internal index of the branch out of service, -1: none",
+                                     "gen_out": "internal index of the generator out of service, -1: none"},
+                         "certificate": "the relaxation of each sample's own network (its element out)"}}
+
+
 def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair: str, n_jobs: int, backend: str,
                   scheduler_address: str | None, progress: bool, need_local: bool) -> LabelledDataset:
     """Verify, rebuild what fails (discovery, labelling) and read the dataset, under the folder's lock."""
@@ -366,7 +382,8 @@ def _build_locked(spec: DatasetSpec, store: DatasetStore, writable: bool, repair
         series = profile_csv(spec.load_sampler)  # a profile's values (its digest is in the key), for the export
         store.write_json("meta.json", {"content": spec.content(), "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                                        "software": dataset_software(),  # not in the key: provenance only
-                                       **({"load_profile_csv": series.decode()} if series else {})})
+                                       **({"load_profile_csv": series.decode()} if series else {}),
+                                       **_topology_meta(spec)})
     branches = _branches(spec, store, state.branches_ok, progress, need_local)
     log.info("dataset %s: %d of %d shards cached at %s", spec.net.name, n_shards - len(state.todo), n_shards, root)
     if state.todo:

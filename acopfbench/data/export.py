@@ -6,6 +6,8 @@
     <dir>/SHA256SUMS           every other file's SHA-256 (``sha256sum -c SHA256SUMS``)
     <dir>/<case>.m             the network exactly as solved (its modifications applied, listed in its header)
     <dir>/check_labels.py      the label checks, pandas only (:mod:`acopfbench.data.check_labels`)
+    <dir>/load_graphs.py       HeteroData per solution, without acopfbench (:mod:`acopfbench.data.load_graphs`)
+    <dir>/graph/<type>.parquet the shared topology of the graph view (:mod:`acopfbench.data.graph`)
     <dir>/samples/<split>-0000k-of-0000N.parquet     one row per sampled load
     <dir>/solutions/<split>-0000k-of-0000N.parquet   one row per load and branch, Lagrangian targets joined
     <dir>/branches/nominal-00000-of-00001.parquet    the nominal optima
@@ -19,7 +21,7 @@ is replaced only when it is empty or provably an earlier export: its ``dataset.j
 user added or changed there); anything else is refused with :class:`ConfigError` naming the files
 that would be lost, and only the earlier export's own files are removed.
 
-``dataset.json`` records each data file (Parquet, the network, ``check_labels.py``) with its SHA-256,
+``dataset.json`` records each data file (Parquet, the network, the two scripts) with its SHA-256,
 size and rows (``data_files``), ``croissant.json`` the Parquet files' SHA-256, ``SHA256SUMS`` every
 file; :meth:`acopfbench.data.folder.ExportedFolder.verify` and ``check_labels.py`` hold the three
 together.  The SHA-256 of ``SHA256SUMS`` itself (:func:`export_dataset`'s ``sha256sums_sha256``) is
@@ -38,15 +40,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from acopfbench.core.errors import ConfigError
 from acopfbench.core.tolerances import CERTIFIED_GAP
 from acopfbench.data import check_labels as checks
+from acopfbench.data import load_graphs
 from acopfbench.data.card import citation, intro, write_card
 from acopfbench.data.columns import FORMAT_VERSION, TABLES, dimensions, table_columns
 from acopfbench.data.croissant import croissant
-from acopfbench.data.export_tables import (assign_splits, branches_frame, samples_frame, solutions_frame, split_files,
-                                           status_flags, to_arrow)
+from acopfbench.data.graph import graph_columns, graph_frames
+from acopfbench.data.export_tables import (assign_splits, branches_frame, parquet_bytes, samples_frame, solutions_frame,
+                                           split_files, status_flags, to_arrow)
 
 #: Data licences the card may name: Hugging Face id -> (name, URL).
 LICENSES = {
@@ -140,11 +145,33 @@ def export_tables(ds, net, dims, splits) -> dict:
     from acopfbench.data.store import DatasetStore
     discovery = DatasetStore(Path(ds.path)).read_json("branches.json") if ds.path else {}
     frames = {"samples": samples_frame(ds, splits, status_flags(dims["n_branch_file"], net.branch_rows),
-                                       status_flags(dims["n_gen_file"], net.gen_rows)),
+                                       status_flags(dims["n_gen_file"], net.gen_rows), net.branch_rows, net.gen_rows),
               "solutions": solutions_frame(ds, splits),
               "branches": branches_frame(ds, dims["n_bus"], dims["n_gen"], discovery)}
     meta = {"format_version": FORMAT_VERSION, "key": ds.meta.get("key"), "case": net.name}
     return {t: to_arrow(frames[t], cols[t], dims, t, {**meta, "table": t}) for t in TABLES}, cols, discovery
+
+
+def graph_files(net) -> tuple[dict[str, bytes], dict]:
+    """The graph view's files (``graph/<type>.parquet``, one row per node or edge, the schema of
+    :func:`~acopfbench.data.graph.graph_columns`) and their record in ``dataset.json``."""
+    frames = graph_frames(net)
+    meta = {"format_version": FORMAT_VERSION, "case": net.name}
+    tables = {t: to_arrow(df, graph_columns(t), {}, f"graph/{t}", {**meta, "table": t}) for t, df in frames.items()}
+    files = {f"graph/{t}.parquet": parquet_bytes(tab) for t, tab in tables.items()}
+    rec = {"reader": "load_graphs.py", "files": {t: f"graph/{t}.parquet" for t in frames},
+           "rows": {t: int(len(df)) for t, df in frames.items()},
+           "arrow_bytes": {t: int(tab.nbytes) for t, tab in tables.items()},
+           "node_features": load_graphs.NODE_FEATURES, "node_targets": load_graphs.NODE_TARGETS,
+           "edge_features": load_graphs.EDGE_FEATURES, "edge_targets": load_graphs.EDGE_TARGETS,
+           "links": load_graphs.LINKS, "split_aliases": load_graphs.SPLIT_ALIASES}
+    br = pd.concat([frames["ac_line"], frames["transformer"]])
+    rec["conventions"] = {"phase_shifters_without_tap": int((~frames["transformer"]["has_tap"]).sum()),
+                          "unlimited_rate_a": int((~br["flow_limited"]).sum()),
+                          "angle_limited": int(br["angle_limited"].sum()),
+                          "clamped_by_powermodels": int(((br["angmin_pm"] != br["angmin"]) |
+                                                         (br["angmax_pm"] != br["angmax"])).sum())}
+    return files, rec
 
 
 def _record(ds, net, settings: ExportSettings, software: dict, dims, net_rec, discovery, tables) -> dict:
@@ -197,9 +224,14 @@ def build_files(ds, net, settings: ExportSettings, software: dict) -> tuple[dict
     net_name, net_bytes, net_rec = network_file(net)
     files[net_name] = net_bytes
     files["check_labels.py"] = (Path(checks.__file__).read_text(encoding="utf-8") + checks.SCRIPT_FOOTER).encode()
+    files["load_graphs.py"] = (Path(load_graphs.__file__).read_text(encoding="utf-8") + checks.SCRIPT_FOOTER).encode()
+    graph, graph_rec = graph_files(net)
+    files.update(graph)
+    rows.update({p: graph_rec["rows"][t] for t, p in graph_rec["files"].items()})
     if ds.meta.get("load_profile_csv"):  # the profile sampler's series: the loads can be drawn again from it
         files["load_profile.csv"] = str(ds.meta["load_profile_csv"]).encode()
     info = _record(ds, net, settings, software, dims, net_rec, discovery, tables)
+    info["graph"] = _jsonable(graph_rec)
     info["files_per_split"] = {t: {p.split("/")[1].split("-")[0]: int(p.rsplit("-of-", 1)[1][:5])
                                    for p in files if p.startswith(f"{t}/")} for t in TABLES}
     # every file so far (dataset.json cannot hold its own digest; croissant.json and the card hold it)
@@ -210,7 +242,8 @@ def build_files(ds, net, settings: ExportSettings, software: dict) -> tuple[dict
     summary = checks.summary(frames["samples"], frames["solutions"], frames["branches"])
     features = {t: [c.feature(dims) for c in cols[t]] for t in TABLES}
     files["README.md"] = write_card(info, cols, features, meta, summary).encode()
-    doc = croissant(info, cols, meta, citation(info), intro(info).split("\n\n")[1].replace("\n", " "))
+    graph_cols = {t: graph_columns(t) for t in graph_rec["files"]}
+    doc = croissant(info, cols, meta, citation(info), intro(info).split("\n\n")[1].replace("\n", " "), graph_cols)
     files["croissant.json"] = (json.dumps(doc, indent=1) + "\n").encode()
     files["SHA256SUMS"] = "".join(f"{hashlib.sha256(b).hexdigest()}  {p}\n" for p, b in sorted(files.items())).encode()
     return files, info
@@ -235,8 +268,9 @@ def _entries(folder: Path) -> tuple[list[str], list[str]]:
 def _earlier_export(out: Path) -> tuple[list[str], list[str]]:
     """(files of the folder ``out`` that replacing it would remove, those it would lose): it is an
     earlier export when its ``dataset.json`` has format ``acopfbench-export`` and every file is
-    ``SHA256SUMS`` or listed there with the same SHA-256; every other entry would be lost (all of them
-    when the folder is no export)."""
+    ``SHA256SUMS``, Python's bytecode of its scripts (``__pycache__/load_graphs.*.pyc``, written where
+    one imported them) or listed there with the same SHA-256; every other entry would be lost (all of
+    them when the folder is no export)."""
     entries, _ = _entries(out)
     try:
         if (out / "dataset.json").is_symlink():
@@ -251,8 +285,8 @@ def _earlier_export(out: Path) -> tuple[list[str], list[str]]:
     lost = []
     for rel in entries:
         path = out / rel
-        if rel == "SHA256SUMS" and path.is_file() and not path.is_symlink():
-            continue
+        if (rel == "SHA256SUMS" or checks.BYTECODE.match(rel)) and path.is_file() and not path.is_symlink():
+            continue  # the export's own: its checksums, and the bytecode of its scripts where one imported them
         if path.is_symlink() or not path.is_file() or rel not in listed:
             lost.append(rel)
         elif checks.sha256_file(path) != listed[rel]:

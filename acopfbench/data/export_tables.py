@@ -55,17 +55,35 @@ def status_flags(n_file: int, rows) -> np.ndarray:
     return out
 
 
-def samples_frame(ds, splits: pd.DataFrame, br_status: np.ndarray, gen_status: np.ndarray) -> pd.DataFrame:
-    """The samples table: the dataset's samples with their split, draw and element statuses, rows in
-    the order of ``splits``."""
+def sample_statuses(smp: pd.DataFrame, column: str, flags: np.ndarray, rows) -> list[np.ndarray]:
+    """Each sample's element statuses: ``flags`` (:func:`status_flags`), with the file row of the
+    element its ``column`` names (``br_out``/``gen_out``: an internal index, -1 for none; present where
+    the samples' topology varies) set to 0."""
+    if column not in smp:
+        return [flags] * len(smp)
+    out = []
+    for k in smp[column].to_numpy(np.int64):
+        f = flags.copy()
+        if k >= 0:
+            f[np.asarray(rows, int)[k]] = 0
+        out.append(f)
+    return out
+
+
+def samples_frame(ds, splits: pd.DataFrame, br_status: np.ndarray, gen_status: np.ndarray, branch_rows=(),
+                  gen_rows=()) -> pd.DataFrame:
+    """The samples table: the dataset's samples with their split, draw and element statuses (the
+    in-service rows ``br_status``, ``gen_status``, less each sample's element out: the file rows
+    ``branch_rows``/``gen_rows`` of its ``br_out``/``gen_out``), rows in the order of ``splits``."""
     smp = splits.merge(ds.samples, on="sample", how="left", validate="one_to_one")
     if "status" not in smp:  # labelled by continuation alone: ok exactly where a global label is
         smp["status"] = np.where(smp["global_branch"] >= 0, "ok", "failed")
     if "n_optima" not in smp:
         smp["n_optima"] = smp["n_ok"].astype(np.int64)
-    smp["br_status"] = [br_status] * len(smp)
-    smp["gen_status"] = [gen_status] * len(smp)
-    return smp
+    smp["br_status"] = sample_statuses(smp, "br_out", br_status, branch_rows)
+    smp["gen_status"] = sample_statuses(smp, "gen_out", gen_status, gen_rows)
+    # the outage travels as the file rows' statuses; the build's internal indices stay in the cache
+    return smp.drop(columns=[c for c in ("br_out", "gen_out") if c in smp])
 
 
 def solutions_frame(ds, splits: pd.DataFrame) -> pd.DataFrame:

@@ -17,7 +17,9 @@ row and sample):
    of the ACOPF at its sample's load: its state ``x`` holds its ``vm``, ``va``, ``pg``, ``qg``, its
    largest constraint or bound violation is at most
    :data:`~acopfbench.core.tolerances.FEASIBILITY_TOL` (the rule that made it a solution) and its
-   objective is the cost of its ``pg``.
+   objective is the cost of its ``pg``;
+5. the graph view (``graph/<type>.parquet``, where the folder has one) is the one the network file
+   gives (:func:`acopfbench.data.graph.graph_frames`), cell for cell.
 
 The split columns the export adds (``split``, ``draw``, element statuses) are then dropped and the
 rows put back in the cache's order (samples by sample, solutions by sample and branch), so that
@@ -100,6 +102,7 @@ def read_exported(root: str | Path, variants=(), net=None, sha256: str | None = 
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise DatasetError(f"{folder.root}: {problems[0]}{more}; `python check_labels.py` in the folder lists "
                            f"every problem")
+    check_graph(folder, own)
     check_evidence(folder, own, tables["samples"], tables["solutions"])
     derived = [c for c in DERIVED if c in tables["samples"]] if not info["content"].get("label_starts") else []
     samples = tables["samples"].drop(columns=[*EXPORT_ONLY["samples"], *LOCATION, *derived])
@@ -142,6 +145,10 @@ def check_evidence(folder: ExportedFolder, net, samples, solutions) -> None:
     root, content = folder.root, folder.info.get("content") or {}
     if content.get("network") != net.fingerprint():
         raise DatasetError(f"{root}/dataset.json: its content's network fingerprint is not the network file's")
+    if content.get("topology"):  # the labels are solutions of each sample's modified network
+        raise DatasetError(f"{root}/dataset.json: topology {content['topology'].get('kind')!r} (one element out per "
+                           "sample): importing an export whose topology varies is not supported yet (its labels "
+                           "would be checked on the intact network); read its tables with pandas or load_graphs.py")
     sampler = content.get("sampler") or {}
     from acopfbench.core.errors import ConfigError
     from acopfbench.data.samplers import from_content
@@ -192,3 +199,23 @@ def check_evidence(folder: ExportedFolder, net, samples, solutions) -> None:
         if not abs(cost - r.objective) <= COST_RTOL * max(1.0, abs(cost)):
             raise DatasetError(f"{_where(root, r)}: the {r.label} label's objective {r.objective:.6f} $/h is not "
                                f"the cost of its pg ({cost:.6f} $/h)")
+
+
+def check_graph(folder: ExportedFolder, net) -> None:
+    """Check 5 of the module docstring: :class:`DatasetError` naming the first graph table, column
+    and row that differs from the network file's (NaN equal to NaN, -inf to -inf)."""
+    import pandas as pd
+
+    from acopfbench.data.graph import graph_frames
+    files = (folder.info.get("graph") or {}).get("files") or {}
+    want = graph_frames(net) if files else {}
+    for kind, rel in sorted(files.items()):
+        got = pd.read_parquet(folder.root / rel)
+        if kind not in want or list(got.columns) != list(want[kind].columns) or len(got) != len(want[kind]):
+            raise DatasetError(f"{folder.root}/{rel}: not the {kind} table of the network file (its columns or rows)")
+        for c in got.columns:
+            a, b = got[c].to_numpy(), want[kind][c].to_numpy()
+            same = (a == b) | (pd.isna(a) & pd.isna(b))
+            if not np.all(same):
+                raise DatasetError(f"{folder.root}/{rel} row {int(np.flatnonzero(~same)[0])}: {c} is not the "
+                                   f"network file's (the graph view is the network's topology, not data)")

@@ -5,6 +5,14 @@ See :mod:`acopfbench.data.dataset` for the pipeline; this module holds steps 2 a
 :func:`sample_loads` (the load sampler) and :func:`label_samples` (the branches tracked by
 continuation, their statuses, the global label, the SOC certificate); the second network's
 targets are :mod:`acopfbench.data.targets`'s.
+
+Where the spec's topology varies (``data/topology=n-1``, :mod:`acopfbench.data.topology`), each
+sample is labelled on its own network: every solve of sample ``k`` is the ACOPF with its
+:class:`~acopfbench.grid.outage.Outage` (one NLP with the statuses as parameters, built once per
+process: :class:`~acopfbench.opf.acopf.ACOPF` ``outages=True``; the nominal branches, found on
+the intact network, are its starts), its certificate is the relaxation of the network without the
+element (:func:`~acopfbench.grid.outage.without`, built once per outage and process), and its row
+records ``br_out``, ``gen_out``.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from acopfbench.opf.start import primal_start, warm_start
 from acopfbench.discovery.search import same_point
 from acopfbench.data.state import dual_columns
 from acopfbench.grid.network import Network
+from acopfbench.grid.outage import Outage, without
 from acopfbench.core.tolerances import CERTIFIED_GAP, SAME_POINT_OBJ_RTOL
 from acopfbench.data.spec import LEGACY_CERTIFICATE, DatasetSpec
 
@@ -64,36 +73,55 @@ def spec_acopf(spec: DatasetSpec) -> ACOPF:
 
 
 def _context(spec: DatasetSpec):
-    """Per-process models, built once per dataset key and reused for every shard."""
+    """Per-process models, built once per dataset key and reused for every shard: the ACOPF (with
+    outage parameters where the topology varies) and the certificate's relaxation of each network
+    met (the intact one, or one per outage, :func:`relaxation`)."""
     key = spec.key()
     ctx = _CONTEXT.get(key)
     if ctx is None:
-        ctx = {"acopf": spec_acopf(spec), "lag": {}}
-        kind = spec.certificate_kind
-        if kind == LEGACY_CERTIFICATE:
-            from acopfbench.certify.relaxation import SOCRelaxation
-            ctx["soc"] = SOCRelaxation(spec.net)
-        elif kind:
-            from acopfbench.certify.certificate import Certifier
-            ctx["certifier"] = Certifier(spec.net, kinds=(kind,))
+        varies = spec.sample_topology.varies
+        ctx = {"acopf": ACOPF(spec.net, options=spec.acopf_options, outages=True) if varies else spec_acopf(spec),
+               "lag": {}, "relaxations": {}}
         _CONTEXT.clear()
         _CONTEXT[key] = ctx
     return ctx
+
+
+def relaxation(ctx: dict, spec: DatasetSpec, outage: Outage | None = None):
+    """The certificate's relaxation of the network under ``outage`` (the spec's own where None or
+    empty): :class:`~acopfbench.certify.relaxation.SOCRelaxation` for the legacy bound, else the
+    :class:`~acopfbench.certify.certificate.Certifier`'s relaxation of the spec's kind; built on first
+    use per outage (the network without the element, :func:`without`), then kept in ``ctx``."""
+    o = outage if outage is not None and not outage.none else Outage()
+    rel = ctx["relaxations"].get(o)
+    if rel is None:
+        net = without(spec.net, o)
+        kind = spec.certificate_kind
+        if kind == LEGACY_CERTIFICATE:
+            from acopfbench.certify.relaxation import SOCRelaxation
+            rel = SOCRelaxation(net)
+        else:
+            from acopfbench.certify.certificate import Certifier
+            rel = Certifier(net, kinds=(kind,)).relaxation(kind)
+        ctx["relaxations"][o] = rel
+    return rel
 
 
 # ------------------------------------------------------------------------------------------------
 # labelling
 # ------------------------------------------------------------------------------------------------
 
-def _track(nlp: ACOPF, branch: Branch, pd, qd, spec: DatasetSpec) -> tuple[SolveResult, str]:
-    """Continue ``branch`` to the load (pd, qd): primal-dual warm start from its nominal optimum,
-    then a primal start at its nominal voltages."""
+def _track(nlp: ACOPF, branch: Branch, pd, qd, spec: DatasetSpec, outage: Outage | None = None
+           ) -> tuple[SolveResult, str]:
+    """Continue ``branch`` to the load (pd, qd) (under ``outage``): primal-dual warm start from its
+    nominal optimum, then a primal start at its nominal voltages."""
     res = nlp.solve(pd, qd, start=warm_start(None, spec.warm_options, kind="continuation",
-                                             x=branch.x, lam_x=branch.lam_x, lam_g=branch.lam_g))
+                                             x=branch.x, lam_x=branch.lam_x, lam_g=branch.lam_g), outage=outage)
     if res.success:
         return res, "warm"
     va, vm, _, _ = nlp.unpack(branch.x)
-    res = nlp.solve(pd, qd, start=primal_start(nlp, vm, va, pd=pd, qd=qd, kind="continuation_primal"))
+    res = nlp.solve(pd, qd, start=primal_start(nlp, vm, va, pd=pd, qd=qd, kind="continuation_primal"),
+                    outage=outage)
     return res, "primal"
 
 
@@ -124,14 +152,15 @@ def landed_on(b: int, tries: list[tuple[SolveResult, str]], branches: list[Branc
     return None
 
 
-def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetSpec) -> list[tuple[SolveResult, str]]:
-    """Every branch continued to the load (pd_, qd_): (result, attempt) per branch; the nominal
-    global branch falls back to the flat start."""
+def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetSpec,
+                    outage: Outage | None = None) -> list[tuple[SolveResult, str]]:
+    """Every branch continued to the load (pd_, qd_) (under ``outage``): (result, attempt) per
+    branch; the nominal global branch falls back to the flat start."""
     tries: list[tuple[SolveResult, str]] = []
     for br in branches:
-        res, attempt = _track(nlp, br, pd_, qd_, spec)
+        res, attempt = _track(nlp, br, pd_, qd_, spec, outage)
         if br.index == 0 and not res.success and not spec.every_start:  # from every start, the flat start is one
-            res, attempt = nlp.solve(pd_, qd_, start="flat"), "flat"
+            res, attempt = nlp.solve(pd_, qd_, start="flat", outage=outage), "flat"
         tries.append((res, attempt))
     return tries
 
@@ -141,9 +170,9 @@ def _solve_branches(nlp: ACOPF, branches: list[Branch], pd_, qd_, spec: DatasetS
 NOT_RUN_INFEASIBLE = "Not_Run_Relaxation_Infeasible"
 
 
-def not_run(nlp: ACOPF, pd_, qd_, start: str) -> SolveResult:
+def not_run(nlp: ACOPF, pd_, qd_, start: str, outage: Outage | None = None) -> SolveResult:
     """The record of a start that was not run (:data:`NOT_RUN_INFEASIBLE`): no point, NaN arrays."""
-    return nlp.not_solved(pd_, qd_, NOT_RUN_INFEASIBLE, start)
+    return nlp.not_solved(pd_, qd_, NOT_RUN_INFEASIBLE, start, outage)
 
 
 def extra_starts(spec: DatasetSpec, nlp: ACOPF, k: int) -> list[tuple[str, object]]:
@@ -179,19 +208,21 @@ def _branch_statuses(tries: list[tuple[SolveResult, str]], branches: list[Branch
     return results
 
 
-def _bound(ctx: dict, spec: DatasetSpec, pd_, qd_) -> tuple[float, str, float, bool]:
-    """(lower bound or NaN, solver status, seconds, proved infeasible) of the sample's relaxation."""
+def _bound(ctx: dict, spec: DatasetSpec, pd_, qd_, outage: Outage | None = None) -> tuple[float, str, float, bool]:
+    """(lower bound or NaN, solver status, seconds, proved infeasible) of the sample's relaxation, on
+    the sample's own network (``outage`` taken out: :func:`relaxation`)."""
     kind = spec.certificate_kind
     if kind == LEGACY_CERTIFICATE:
-        rel = ctx["soc"].solve(pd_, qd_)
+        rel = relaxation(ctx, spec, outage).solve(pd_, qd_)
         return (rel.lower_bound if rel.success else np.nan), rel.status, rel.solve_time_s, False  # IPOPT's: no proof
-    res = ctx["certifier"].relaxation(kind).solve(pd_, qd_)
+    res = relaxation(ctx, spec, outage).solve(pd_, qd_)
     status = res.status + ("; bound above the cost ceiling: infeasible" if res.infeasible_by == "bound" else "")
     return ((res.lower_bound if res.success else np.nan), status, res.solve_time_s + res.verify_time_s,
             bool(res.infeasible))
 
 
-def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float, bound=None) -> dict:
+def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float, bound=None,
+                 outage: Outage | None = None) -> dict:
     """The certificate columns of one sample: ``lower_bound`` ($/h, NaN when none was obtained),
     ``gap = (f_global - lower_bound) / f_global``, ``certified`` (gap <= CERTIFIED_GAP),
     ``cert_relaxation`` (soc, sdp, or soc_ipopt for the legacy bound), ``cert_rigorous``,
@@ -199,7 +230,7 @@ def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float, bound=
     a rigorous bound).  The legacy bound also keeps its historical ``soc_status``, ``soc_time_s``.
     ``bound``: :func:`_bound`'s result where it was solved already."""
     kind = spec.certificate_kind
-    lb, status, t, infeasible = bound if bound is not None else _bound(ctx, spec, pd_, qd_)
+    lb, status, t, infeasible = bound if bound is not None else _bound(ctx, spec, pd_, qd_, outage)
     gap = (f_global - lb) / f_global if np.isfinite(f_global) and np.isfinite(lb) else np.nan
     out = {"lower_bound": lb, "gap": gap, "certified": bool(np.isfinite(gap) and gap <= CERTIFIED_GAP),
            "cert_relaxation": kind, "cert_rigorous": kind != LEGACY_CERTIFICATE, "cert_status": status,
@@ -212,16 +243,19 @@ def _certificate(ctx: dict, spec: DatasetSpec, pd_, qd_, f_global: float, bound=
 
 
 def _sample_row(ctx: dict, spec: DatasetSpec, k, pd_, qd_, results, have_global: bool, g_branch: int,
-                n_ok: int, bound=None) -> dict:
+                n_ok: int, bound=None, outage: Outage | None = None) -> dict:
     """The samples-table row of sample ``k``, with its certificate when the spec asks for one.
     Labelled from every start, it also has ``n_optima`` (the distinct optima found) and ``status``:
     ``ok`` (an optimum found), ``infeasible`` (none, and the relaxation is proved infeasible, so the
-    ACOPF has no solution at this load) or ``failed`` (none, and no such proof)."""
+    ACOPF has no solution at this load) or ``failed`` (none, and no such proof).  Where the topology
+    varies, ``br_out`` and ``gen_out``: the internal indices of the branch and generator out (-1: none)."""
     f_global = results[g_branch][0].objective if have_global else np.nan
     srow = {"sample": int(k), "pd": pd_, "qd": qd_, "n_ok": n_ok, "global_branch": g_branch,
             "f_global": f_global}
+    if outage is not None:
+        srow.update(br_out=int(outage.branch), gen_out=int(outage.gen))
     if spec.certificate_kind:
-        srow.update(_certificate(ctx, spec, pd_, qd_, f_global, bound))
+        srow.update(_certificate(ctx, spec, pd_, qd_, f_global, bound, outage))
     if spec.every_start:
         srow["n_optima"] = n_ok
         srow["status"] = "ok" if n_ok else ("infeasible" if srow.pop("_infeasible", False) else "failed")
@@ -270,28 +304,33 @@ def label_samples(spec: DatasetSpec, branches: list[Branch], indices) -> tuple[p
     (the same point as the cheaper branch ``j``: the branch vanished); ``landed_on_branch_<j>``
     (a retry reached branch ``j``'s point, see :func:`landed_on`).  From every start
     (``spec.random_starts`` set), rows ``n_nominal``, ``n_nominal + 1``, ... follow the nominal
-    branches, one per extra start (:func:`extra_starts`; ``attempt`` ``flat``, ``random<i>``)."""
+    branches, one per extra start (:func:`extra_starts`; ``attempt`` ``flat``, ``random<i>``).
+    Where the topology varies, each sample is solved and certified under its outage (module docstring)."""
     ctx = _context(spec)
     nlp: ACOPF = ctx["acopf"]
     pds, qds = spec.loads(indices)
+    varies = spec.sample_topology.varies
+    outs = spec.sample_topology.outages(spec.net, indices, spec.seed, spec.eligible) if varies else None
     sample_rows, sol_rows = [], []
     first = certificate_first(spec)
-    for k, pd_, qd_ in zip(np.atleast_1d(indices), pds, qds):
-        bound = _bound(ctx, spec, pd_, qd_) if first else None
+    for r, (k, pd_, qd_) in enumerate(zip(np.atleast_1d(indices), pds, qds)):
+        o = outs[r] if varies else None
+        bound = _bound(ctx, spec, pd_, qd_, o) if first else None
         if bound is not None and bound[3]:  # proved infeasible: no start is run, each one recorded
-            tries = [(not_run(nlp, pd_, qd_, "continuation"), "warm") for _ in branches]
-            tries += [(not_run(nlp, pd_, qd_, name), name) for name, _ in extra_starts(spec, nlp, k)]
+            tries = [(not_run(nlp, pd_, qd_, "continuation", o), "warm") for _ in branches]
+            tries += [(not_run(nlp, pd_, qd_, name, o), name) for name, _ in extra_starts(spec, nlp, k)]
         else:
-            tries = _solve_branches(nlp, branches, pd_, qd_, spec)
+            tries = _solve_branches(nlp, branches, pd_, qd_, spec, o)
             if spec.every_start:
-                tries += [(nlp.solve(pd_, qd_, start=start), name) for name, start in extra_starts(spec, nlp, k)]
+                tries += [(nlp.solve(pd_, qd_, start=start, outage=o), name)
+                          for name, start in extra_starts(spec, nlp, k)]
         results = _branch_statuses(tries, branches)
         ok = [(b, r) for b, (r, _, st) in enumerate(results) if st == "ok"]
         # by continuation alone, a sample has a global label only where the nominal global branch
         # reached its own optimum; from every start, the best optimum any start found
         have_global = bool(ok) and (spec.every_start or results[0][2] == "ok")
         g_branch = min(ok, key=lambda t: t[1].objective)[0] if have_global else -1
-        srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok), bound)
+        srow = _sample_row(ctx, spec, k, pd_, qd_, results, have_global, g_branch, len(ok), bound, o)
         sample_rows.append(srow)
         for b, (res, attempt, status) in enumerate(results):
             sol_rows.append(_solution_row(k, b, res, attempt, status, have_global, g_branch, srow))

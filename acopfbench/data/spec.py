@@ -1,7 +1,7 @@
 """What defines a labelled dataset's content, and its cache keys.
 
 A :class:`DatasetSpec` holds every setting that changes what a dataset contains (network, load
-sampler, solver options, relaxation, discovery settings, schema and package version) plus its size;
+sampler, topology, solver options, relaxation, discovery settings, schema and package version) plus its size;
 :meth:`DatasetSpec.key` hashes the content (not the size, so a larger dataset reuses the shards of a
 smaller one) and names the dataset's folder in the cache; each Lagrangian variant's targets have
 their own key (:meth:`DatasetSpec.variant_key`), which covers the labels' key.
@@ -13,6 +13,8 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from acopfbench.core.versions import __version__
 from acopfbench.opf import lagrangian
 from acopfbench.certify import relaxation
@@ -23,6 +25,7 @@ from acopfbench.core.errors import ConfigError
 from acopfbench.data.checks import LAGRANGIAN_SOLVES, certificate_choice, check_count
 from acopfbench.grid.network import Network
 from acopfbench.data.samplers import Sampler, UniformPerBus
+from acopfbench.data.topology import FIXED, Topology
 from acopfbench.certify.relaxation import RELAXATION_VERSION  # read by the key (defined with the relaxation)
 
 #: ``data.certificate=true``: the historical bound, IPOPT's primal objective of the SOC relaxation
@@ -71,6 +74,11 @@ class DatasetSpec:
     #: ``k >= 0``, from every start: each nominal optimum's continuation, the flat start and ``k``
     #: random starts, equal optima merged (:func:`acopfbench.data.labelling.label_samples`)
     random_starts: int | None = None
+    #: the topology of each sample (:mod:`acopfbench.data.topology`); None: ``fixed`` (absent from the
+    #: content, so every key made before topologies existed is unchanged)
+    topology: Topology | None = None
+    #: the elements the topology may take out (computed once per spec, :meth:`Topology.eligible`)
+    eligible: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.lagrangian_solve not in LAGRANGIAN_SOLVES:
@@ -91,6 +99,25 @@ class DatasetSpec:
                                   f"so v must be in [0, 1)")
         else:
             self.sampler.check()
+        if self.topology is not None and not self.topology.varies:
+            self.topology = None  # ``fixed`` is held as None, as the paper's sampler is held as ``variation``
+        if self.topology is not None:
+            self.topology.check()
+            self.eligible = self.topology.check_network(self.net)
+            if self.lagrangian_variants:
+                raise ConfigError(f"data.lagrangian_variants={list(self.lagrangian_variants)}: the partial Lagrangian "
+                                  f"takes no topology yet, so a dataset with data.topology={self.topology.name} has no "
+                                  f"Lagrangian targets: data.lagrangian_variants=[]")
+
+    @property
+    def sample_topology(self) -> Topology:
+        """The topology of the samples (``fixed`` by default)."""
+        return self.topology if self.topology is not None else FIXED
+
+    def outages(self, indices) -> tuple[np.ndarray, np.ndarray]:
+        """``(br_out, gen_out)``, each (len(indices),) of internal indices (-1: none), of the sample
+        ``indices`` (the topology's draw)."""
+        return self.sample_topology.draw(self.net, indices, self.seed, self.eligible)
 
     @property
     def load_sampler(self) -> Sampler:
@@ -116,6 +143,8 @@ class DatasetSpec:
             "discovery": self.discovery,
             "shard_size": self.shard_size,
         } | ({"modifications": self.net.modifications} if self.net.modifications else {}) | (
+            {"topology": self.topology.content(self.net, self.seed, self.eligible)} if self.topology is not None
+            else {}) | (
             {"label_starts": {"continuation": True, "flat": True, "random": self.random_starts,
                               "random_sigma": "acopfbench.opf.start.RANDOM_START_SIGMA",
                               # 2: no flat retry of the global branch (the flat start is a start);

@@ -120,8 +120,9 @@ def validation_split(n: int, val_frac: float, seed: int) -> tuple[np.ndarray, np
 
 def unlabelled(samples: pd.DataFrame) -> pd.DataFrame:
     """The samples without a global label whose ``status`` says why (``infeasible``, ``failed``), in
-    table order: columns ``sample``, ``status``, ``pd``, ``qd`` (none in a table without ``status``)."""
-    cols = ["sample", "status", "pd", "qd"]
+    table order: columns ``sample``, ``status``, ``pd``, ``qd`` and the outage's where the table has
+    them (none in a table without ``status``)."""
+    cols = ["sample", "status", "pd", "qd", *(c for c in OUTAGE_COLUMNS if c in samples)]
     if "status" not in samples:
         return pd.DataFrame(columns=cols)
     return samples[samples.status.isin(["infeasible", "failed"])][cols].reset_index(drop=True)
@@ -208,11 +209,20 @@ def training_set(ds: LabelledDataset, local_frac: float, seed: int = 0, test_fra
                        unlabelled_train=un_train, unlabelled_test=un_test)
 
 
+#: The samples' outage columns (a dataset whose topology varies: :mod:`acopfbench.data.topology`),
+#: carried into every training and test row.
+OUTAGE_COLUMNS = ("br_out", "gen_out")
+
+
 def _add_loads(df: pd.DataFrame, s_idx: pd.DataFrame) -> None:
-    """Each row's load (``pd``, ``qd``) and ``f_global``, from the samples table indexed by sample."""
+    """Each row's load (``pd``, ``qd``), ``f_global`` and, where the samples table has them, its
+    outage (``br_out``, ``gen_out``), from the samples table indexed by sample."""
     df["pd"] = [s_idx.at[s, "pd"] for s in df["sample"]]
     df["qd"] = [s_idx.at[s, "qd"] for s in df["sample"]]
     df["f_global"] = [s_idx.at[s, "f_global"] for s in df["sample"]]
+    for c in OUTAGE_COLUMNS:
+        if c in s_idx.columns:
+            df[c] = [int(s_idx.at[s, c]) for s in df["sample"]]
 
 
 def global_rows(ds: LabelledDataset, ids, glob: pd.DataFrame | None = None,

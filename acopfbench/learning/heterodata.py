@@ -16,10 +16,12 @@ Feature order as OPFData's (per unit on baseMVA, radians):
 ``*.edge_label``           pt, qt, pf, qf of the label (computed from its voltages)
 =========================  ====================================================================
 
-A branch is a transformer where the file gives a tap ratio or a phase shift (MATPOWER's ratio
-column nonzero, or shift nonzero); a rate of 0 (unlimited) stays 0.  Graph level: ``x`` =
-[baseMVA] (OPFData's context), ``objective`` ($/h), and what only acopfbench has: ``is_global``
-(the label), ``branch``, ``f_global``, ``lower_bound``, ``gap``, ``certified``, ``sample``.
+The mapping is :mod:`acopfbench.data.graph`'s, the one the export's graph view (``graph/*.parquet``,
+read by the shipped ``load_graphs.py``) is written with: a branch is a transformer where the file
+gives a tap ratio or a phase shift; ``rate_a`` is ``|RATE_A| / baseMVA``, 0 (unlimited) staying 0;
+the angle limits are the file's.  Graph level: ``x`` = [baseMVA] (OPFData's context),
+``objective`` ($/h, 0-d), and what only acopfbench has: ``is_global`` (the label), ``branch``,
+``f_global``, ``lower_bound``, ``gap``, ``certified``, ``sample``.
 
 Needs ``torch_geometric`` (``pip install acopfbench[graph]``); imports no solver.
 """
@@ -30,11 +32,12 @@ import numpy as np
 import torch
 
 from acopfbench.data.folder import ExportedFolder
-from acopfbench.grid import matpower as mp
+from acopfbench.data.graph import branch_flows, features, graph_frames, load_buses
+from acopfbench.data.load_graphs import EDGE_FEATURES as _EDGE_FEATURES
 
 
 #: Features per edge of each branch edge type (OPFData's).
-EDGE_FEATURES = {"ac_line": 9, "transformer": 11}
+EDGE_FEATURES = {kind: len(names) for kind, names in _EDGE_FEATURES.items()}
 
 
 def _network(folder: ExportedFolder):
@@ -43,40 +46,14 @@ def _network(folder: ExportedFolder):
     return read_network(folder.network_path())
 
 
-def branch_flows(net, vm: np.ndarray, va: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(pf, qf, pt, qt) per branch, p.u., of the voltages (vm, va) (MATPOWER's branch model)."""
-    yff, yft, ytf, ytt = net.branch_admittances()
-    v = vm * np.exp(1j * va)
-    vf, vt = v[net.f_bus], v[net.t_bus]
-    sf = vf * np.conj(yff * vf + yft * vt)
-    st = vt * np.conj(ytf * vf + ytt * vt)
-    return sf.real, sf.imag, st.real, st.imag
-
-
-def _cost(net) -> np.ndarray:
-    """(n_gen, 3): the squared, linear and constant cost coefficients (pg in p.u.)."""
-    c = np.zeros((net.n_gen, 3))
-    k = min(3, net.cost.shape[1])
-    c[:, :k] = net.cost[:, :k]
-    return c[:, ::-1]
-
-
 def grid_features(net) -> dict:
-    """The load-independent features: bus, generator, shunt nodes and the two branch edge types."""
-    base = net.base_mva
-    bus_t, gen_t, br_t = net.case.bus[net.bus_rows], net.case.gen[net.gen_rows], net.case.branch[net.branch_rows]
-    bus_x = np.c_[bus_t[:, mp.BASE_KV], bus_t[:, mp.BUS_TYPE], net.vmin, net.vmax]
-    gen_x = np.c_[gen_t[:, mp.MBASE], net.pg0, net.pmin, net.pmax, net.qg0, net.qmin, net.qmax, net.vg, _cost(net)]
-    shunt = np.flatnonzero((net.gs != 0) | (net.bs != 0))
-    angmin, angmax = np.deg2rad(br_t[:, mp.ANGMIN]), np.deg2rad(br_t[:, mp.ANGMAX])
-    rates = br_t[:, [mp.RATE_A, mp.RATE_B, mp.RATE_C]] / base
-    half_b = net.b / 2
-    trafo = (br_t[:, mp.TAP] != 0) | (br_t[:, mp.SHIFT] != 0)
-    line_x = np.c_[angmin, angmax, half_b, half_b, net.r, net.x, rates]
-    trafo_x = np.c_[angmin, angmax, net.r, net.x, rates, net.tap, net.shift, half_b, half_b]
-    return {"bus": bus_x, "generator": gen_x, "shunt": np.c_[net.bs[shunt], net.gs[shunt]], "shunt_bus": shunt,
-            "line": np.flatnonzero(~trafo), "trafo": np.flatnonzero(trafo), "line_x": line_x[~trafo],
-            "trafo_x": trafo_x[trafo]}
+    """The load-independent features: bus, generator, shunt nodes and the two branch edge types
+    (:func:`acopfbench.data.graph.graph_frames`, OPFData's feature order)."""
+    f = graph_frames(net)
+    return {"bus": features(f, "bus"), "generator": features(f, "generator"), "shunt": features(f, "shunt"),
+            "shunt_bus": f["shunt_link"]["bus"].to_numpy(), "line": f["ac_line"]["branch"].to_numpy(),
+            "trafo": f["transformer"]["branch"].to_numpy(), "line_x": features(f, "ac_line"),
+            "trafo_x": features(f, "transformer")}
 
 
 def _t(a) -> torch.Tensor:
@@ -116,7 +93,7 @@ def to_heterodata(root, sample: int, branch: int | None = None, folder: Exported
     data.certified = torch.tensor(bool(s["certified"]) if "certified" in s else False)
     data["bus"].x, data["bus"].y = _t(g["bus"]), _t(np.c_[row["va"], row["vm"]])
     data["generator"].x, data["generator"].y = _t(g["generator"]), _t(np.c_[row["pg"], row["qg"]])
-    loads = np.flatnonzero((net.pd != 0) | (net.qd != 0))
+    loads = load_buses(net)
     data["load"].x = _t(np.c_[np.asarray(s["pd"])[loads], np.asarray(s["qd"])[loads]])
     data["shunt"].x = _t(g["shunt"].reshape(-1, 2))
     pf, qf, pt, qt = branch_flows(net, np.asarray(row["vm"]), np.asarray(row["va"]))

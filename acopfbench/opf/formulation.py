@@ -18,7 +18,8 @@ Besides the expressions, the constraint templates every problem assembles from (
 them apart from the problems in the same way): the thermal rows ``|S|^2 <= rate_a^2``
 (:func:`thermal_rows`, :func:`thermal_bounds`), the angle-difference rows ``va_f - va_t``
 (:func:`angle_difference_rows`, :func:`angle_difference_limits`), the box on the free angles
-(:func:`bound_free_angles`), the polynomial cost (:func:`cost_expression`) and the measure of a
+(:func:`bound_free_angles`), the polynomial cost (:func:`cost_expression`; weighted by the generators'
+statuses, :func:`weighted_cost_expression`) and the measure of a
 point's constraint excess (:func:`largest_violation`).
 """
 
@@ -185,6 +186,17 @@ def cost_expression(coef: np.ndarray, pg, constant=None):
     for k in range(1, coef.shape[1]):
         if np.any(coef[:, k] != 0):
             total = total + ca.dot(ca.DM(coef[:, k]), pg**k)
+    return total
+
+
+def weighted_cost_expression(coef: np.ndarray, pg, on):
+    """``sum_g on_g c_g(pg_g)`` ($/h): the polynomial cost of :func:`cost_expression` with each
+    generator's terms, its constant included, weighted by the symbol ``on_g`` (its status: 1 in
+    service, 0 out, whose cost then vanishes as MATPOWER drops the generator)."""
+    total = ca.dot(ca.DM(coef[:, 0]), on)
+    for k in range(1, coef.shape[1]):
+        if np.any(coef[:, k] != 0):
+            total = total + ca.dot(ca.DM(coef[:, k]), on * pg**k)
     return total
 
 

@@ -1,5 +1,6 @@
 defaults:
   - sampler: uniform_per_bus   # the load sampler: uniform_per_bus | glocal | per_load_uniform | profile (conf/data/sampler/)
+  - topology: fixed            # fixed | n-1 (one branch out per sample) | n-1-gen (one generator out) (conf/data/topology/)
   - _self_
 
 test_sampler: null     # null: the test loads are the dataset's split; a sampler (its mapping, or

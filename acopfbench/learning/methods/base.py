@@ -32,6 +32,17 @@ method's parameters are keys of its ``method`` group (``method.variant=box``), a
 ``method.params``; the class checks both (:meth:`Method.check_params`), before any dataset is built.
 What the method needs of the dataset beyond the labels (the Lagrangian targets of a variant) it says
 in :meth:`Method.dataset_needs`.
+
+**Topology.**  On a dataset whose topology varies (``data/topology=n-1``: one branch or generator
+out per sample, :mod:`acopfbench.data.topology`) every test row carries its outage (``br_out``,
+``gen_out``; -1 for none) and every ACOPF of it is solved under that outage (:func:`outage_of`,
+the context's ACOPF built with the statuses as parameters).  A method says on its class whether it
+may run there: ``takes_topology`` (it reads ``br_out``/``gen_out`` as inputs; no built-in yet) or
+``topology_agnostic`` (its start depends on nothing learned on one topology: ``flat``, ``default``,
+``random``, and the oracles ``oracle``, ``oracle_label``, whose starts are the test load's own
+solution).  Any other method (a start regressed on the loads alone, a partial-Lagrangian method:
+the Lagrangian takes no topology yet) is refused before any dataset is built, in one line
+(:func:`acopfbench.learning.methods.registry.check_topology`).
 """
 
 from __future__ import annotations
@@ -50,6 +61,7 @@ from acopfbench.opf.start import Start, StartError, default_start, flat_start, p
 from acopfbench.opf.start import BASELINE_KINDS
 from acopfbench.learning.train_config import TrainConfig
 from acopfbench.grid.network import Network
+from acopfbench.grid.outage import Outage
 
 @dataclass
 class Context:
@@ -61,6 +73,7 @@ class Context:
     train: TrainConfig = field(default_factory=TrainConfig)
     ipopt_options: dict = field(default_factory=dict)  # harness options on top of the defaults
     lagrangians: dict = field(default_factory=dict)  # variant -> PartialLagrangian (built on demand)
+    topology: str = "fixed"  # the dataset's topology (data.topology.name); n-1, n-1-gen: one element out per row
 
     def lagrangian(self, variant: str):
         if variant not in self.lagrangians:
@@ -173,6 +186,12 @@ class Method:
     param_defaults: dict | None = None
     param_checks: dict = {}  # parameter -> check(key, value) -> None (acopfbench.core.checks), where it has one
     curve_prefix = ""  # before the model names in the training curves (curve.<prefix>nn1.train_loss)
+    #: True: reads each row's outage (``br_out``, ``gen_out``) as an input, so it may run where the
+    #: topology varies per sample (module docstring)
+    takes_topology: bool = False
+    #: True: its start depends on nothing learned on one topology (flat, default, random, the
+    #: oracles), so it may run where the topology varies, solved under each row's outage
+    topology_agnostic: bool = False
 
     @classmethod
     def given_params(cls, group: Mapping) -> dict:
@@ -244,7 +263,7 @@ class Method:
         fallback = st is None
         if fallback:
             st = flat_start(nlp)
-        res = nlp.solve(row.pd, row.qd, start=st, options=self.ctx.ipopt_options)
+        res = nlp.solve(row.pd, row.qd, start=st, options=self.ctx.ipopt_options, outage=outage_of(row))
         return InstanceRecord(result=res, start=st, fallback=fallback)
 
     def start_from_voltages(self, vm, va, pd_, qd_, kind, options=None) -> Start | None:
@@ -254,6 +273,15 @@ class Method:
         if not (np.all(np.isfinite(vm)) and np.all(np.isfinite(va))):
             return None
         return primal_start(self.ctx.acopf, vm, va, pd=pd_, qd=qd_, kind=kind, options=options)
+
+
+def outage_of(row) -> Outage | None:
+    """The outage of a test row (its ``br_out``, ``gen_out``: a dataset whose topology varies), None
+    for a row without them (a fixed topology)."""
+    br, gen = getattr(row, "br_out", None), getattr(row, "gen_out", None)
+    if br is None and gen is None:
+        return None
+    return Outage(branch=int(-1 if br is None else br), gen=int(-1 if gen is None else gen))
 
 
 def loads_matrix(df: pd.DataFrame) -> np.ndarray:

@@ -12,7 +12,8 @@ import pandas as pd
 from acopfbench.core import checks
 from acopfbench.opf.start import default_start, flat_start, primal_start, warm_start
 from acopfbench.core.tolerances import IMPROVEMENT_RTOL
-from acopfbench.learning.methods.base import InstanceRecord, Method, Prediction, col, loads_matrix, paired_random_start
+from acopfbench.learning.methods.base import (InstanceRecord, Method, Prediction, col, loads_matrix, outage_of,
+                                              paired_random_start)
 from acopfbench.learning.methods.lagrangian import check_variant
 
 
@@ -21,6 +22,7 @@ class _LoadIndependentStart(Method):
 
     build = None  # staticmethod(acopf) -> Start
     param_defaults: dict = {}
+    topology_agnostic = True  # the same start for every load, solved under each load's outage
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
@@ -49,6 +51,7 @@ class RandomStart(Method):
 
     name = "random"
     param_defaults: dict = {}
+    topology_agnostic = True  # a start drawn per load, not learned
 
     def predict(self, test: pd.DataFrame) -> Prediction:
         t0 = time.perf_counter()
@@ -94,6 +97,7 @@ class OracleStart(Method):
 
     name = "oracle"
     oracle = True  # reads the test labels and re-solves each test load in predict
+    topology_agnostic = True  # each load's own label, re-solved under its own outage
     param_defaults = {"dual": True}
     param_checks = {"dual": checks.boolean}
 
@@ -103,7 +107,7 @@ class OracleStart(Method):
         starts = []
         for r in test.itertuples():
             st = primal_start(nlp, r.vm, r.va, r.pg, r.qg, kind="label")
-            exact = nlp.solve(r.pd, r.qd, start=st, options=self.ctx.ipopt_options)
+            exact = nlp.solve(r.pd, r.qd, start=st, options=self.ctx.ipopt_options, outage=outage_of(r))
             if not exact.success:
                 starts.append(None)
             elif self.params["dual"]:

@@ -21,6 +21,7 @@ from acopfbench.learning.methods.base import Method, Prediction
 class LabelOracle(Method):
     name = "oracle_label"
     oracle = True  # reads the test labels
+    topology_agnostic = True  # each load's own stored solution (under its own outage, where the topology varies)
     param_defaults = {"dual": True}
     param_checks = {"dual": checks.boolean}
 

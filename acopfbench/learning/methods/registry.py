@@ -178,3 +178,22 @@ def method_origin(name: str) -> tuple[str, str]:
 def builtin_parameters() -> list[str]:
     """Every parameter some built-in method declares (each class imported; for a typo's hint)."""
     return sorted({p for name in METHODS for p in (METHODS[name].param_defaults or {})})
+
+
+def topology_methods() -> list[str]:
+    """The built-in methods that may run where the topology varies (``takes_topology`` or
+    ``topology_agnostic``, :class:`~acopfbench.learning.methods.base.Method`), by name (each class
+    imported; no built-in's module imports torch at module level)."""
+    return sorted(n for n in METHODS if METHODS[n].takes_topology or METHODS[n].topology_agnostic)
+
+
+def check_topology(cls, name: str, topology: str) -> None:
+    """Refuse, before any work, method ``name`` (class ``cls``) that neither takes the topology nor
+    needs none on a dataset whose topology varies (``topology`` not ``fixed``): one
+    :class:`ConfigError` line naming the method and the topology."""
+    if topology == "fixed" or getattr(cls, "takes_topology", False) or getattr(cls, "topology_agnostic", False):
+        return
+    raise ConfigError(f"method={name} does not take the topology (its class sets neither takes_topology nor "
+                      f"topology_agnostic) and data.topology={topology} takes an element out per sample: run it on "
+                      f"data/topology=fixed, or choose a method that takes the topology or needs none "
+                      f"(built in: {', '.join(topology_methods())})")

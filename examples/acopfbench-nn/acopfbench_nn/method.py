@@ -20,14 +20,14 @@ STARTS = ("primal", "near", "primal_dual")
 
 
 class NearestNeighbour(Method):
-    name = "nearest_neighbour"
+    name = "knn"
     param_defaults = {"k": 1, "start": "primal"}
 
     def fit(self, train: pd.DataFrame) -> dict:
         k, start = int(self.params["k"]), str(self.params["start"])
         if k < 1 or start not in STARTS:
             from acopfbench.core.errors import ConfigError
-            raise ConfigError(f"nearest_neighbour: params k={k} (expected >= 1), start={start!r} "
+            raise ConfigError(f"knn: params k={k} (expected >= 1), start={start!r} "
                               f"(expected one of {', '.join(STARTS)})")
         x = loads_matrix(train)
         self.mean = x.mean(axis=0)

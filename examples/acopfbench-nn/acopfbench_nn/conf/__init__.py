@@ -1,1 +1,1 @@
-"""The plugin's Hydra configs (``method/nearest_neighbour.yaml``), on acopfbench's search path."""
+"""The plugin's Hydra configs (``method/knn.yaml``), on acopfbench's search path."""
