@@ -28,6 +28,13 @@ def nearest(name: str, known: Iterable[str]) -> str | None:
     return hit[0] if hit else None
 
 
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """`` (did you mean <name>?)`` for a refused choice (``difflib``'s closest, ratio at least
+    0.6), or nothing where none is close."""
+    hit = difflib.get_close_matches(str(name), list(known), n=1)
+    return f" (did you mean {hit[0]}?)" if hit else ""
+
+
 def nearest_hint(name: str, known: Iterable[str]) -> str:
     """`` (nearest: <name>)`` for a message, or nothing where no known name is close."""
     hit = nearest(name, known)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
 
 #: The setting a sampler's refusals name by default (``data.test_sampler`` passes its own).
@@ -299,9 +300,7 @@ def make_sampler(cfg, key: str = KEY) -> Sampler:
     d = dict(cfg or {})
     name = d.pop("name", "uniform_per_bus")
     if name not in SAMPLERS:
-        import difflib
-        near = difflib.get_close_matches(str(name), list(SAMPLERS), n=1)
-        raise ConfigError(f"{key}.name={name!r}: no such load sampler{f' (did you mean {near[0]}?)' if near else ''}; "
+        raise ConfigError(f"{key}.name={name!r}: no such load sampler{checks.did_you_mean(name, SAMPLERS)}; "
                           f"valid: {', '.join(SAMPLERS)}")
     cls = SAMPLERS[name]
     if name == "profile" and not d.get("file"):

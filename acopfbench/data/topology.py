@@ -28,6 +28,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from acopfbench.core import checks
 from acopfbench.core.errors import ConfigError
 from acopfbench.grid.network import Network
 from acopfbench.grid.outage import Outage, eligible_branches, eligible_generators
@@ -153,9 +154,7 @@ def make_topology(cfg, key: str = KEY) -> Topology:
     d = dict(cfg or {})
     name = d.pop("name", "fixed")
     if name not in TOPOLOGIES:
-        import difflib
-        near = difflib.get_close_matches(str(name), list(TOPOLOGIES), n=1)
-        raise ConfigError(f"{key}.name={name!r}: no such topology{f' (did you mean {near[0]}?)' if near else ''}; "
+        raise ConfigError(f"{key}.name={name!r}: no such topology{checks.did_you_mean(name, TOPOLOGIES)}; "
                           f"valid: {', '.join(TOPOLOGIES)} (data/topology=<name>)")
     cls = TOPOLOGIES[name]
     known = {f.name for f in fields(cls) if f.repr}
